@@ -1,0 +1,198 @@
+"""FMI 2.0 co-simulation adapter of the event-triggered controller over controller_fmu.core.
+
+Sampled-data semantics with direct feedthrough, so a Gauss-Seidel master has no hidden delay:
+- outputs at the current communication point t_k are computed from the inputs at t_k
+  (Controller.evaluate) when they are read after the inputs were set;
+- fmi2DoStep(t_k, h) latches that sample's transmission (the event at t_k) and integrates the
+  controller's internal dynamics over [t_k, t_k + h].
+The held values u_a (and tau_T) are therefore the actuator commands for [t_k, t_k + h).
+"""
+from __future__ import annotations
+
+import math
+
+from pythonfmu import Fmi2Slave
+
+from fmu_common.tables import collect, parameter_vars
+from fmu_common.variables import Var, register_variables
+
+from .core import Controller
+from .parameters import ControllerParameters
+from .reference import paper_reference
+
+CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
+ATTITUDE = CHANNELS[:3]
+_FORCE = ("N", "N", "N.m", "N", "N", "N")
+_POS = ("rad", "rad", "rad", "m", "m", "m")
+_VEL = ("rad/s", "rad/s", "rad/s", "m/s", "m/s", "m/s")
+_RATE = ("1/s",) * 6
+
+PARAMETER_DOCS = {
+    "R": ("s", "finite-time command filter constant R_i, eq. (4)", CHANNELS),
+    "L1": ("1", "command filter gain L_i1, eq. (4)", CHANNELS),
+    "L2": ("1", "command filter gain L_i2, eq. (4)", CHANNELS),
+    "p1": ("1/s", "virtual-law gain p_i1, eqs. (5), (18)", CHANNELS),
+    "p2": ("1/s", "virtual-law gain p_i2, eqs. (11), (22)", CHANNELS),
+    "q1": ("1", "fractional-power gain q_i1, eqs. (5), (18)", CHANNELS),
+    "q2": ("1", "fractional-power gain q_i2, eqs. (11), (22)", CHANNELS),
+    "r1": ("1", "error-compensation gain r_i1, eqs. (6), (19)", CHANNELS),
+    "r2": ("1", "error-compensation gain r_i2, eqs. (12), (23)", CHANNELS),
+    "n1": (None, "numerator of the fractional power n = n1/n2 (odd), 1/2 < n < 1"),
+    "n2": (None, "denominator of the fractional power n = n1/n2 (odd)"),
+    "k1": ("1", "adaptation gain k_i1 of Lambda_hat, eqs. (13), (24)", CHANNELS),
+    "l1": ("1/s", "leakage l_i1 of Lambda_hat, eqs. (13), (24)", CHANNELS),
+    "k2": ("1", "adaptation gain k_i2 of Gamma_hat, eq. (14)", ATTITUDE),
+    "l2": ("1/s", "leakage l_i2 of Gamma_hat, eq. (14)", ATTITUDE),
+    "h": ("1", "fuzzy bound constant h_i, eqs. (10), (11), (14)", ATTITUDE),
+    "mu": ("1", "relative trigger threshold mu_i in (0, 1), eqs. (15)-(16)", CHANNELS),
+    "kappa": ("1", "smoothing constant kappa_i of tanh in eq. (15)", CHANNELS),
+    "s1": (_FORCE, "robustness term s_i1 > s_i2/(1 - mu_i), eq. (15)", CHANNELS),
+    "s2": (_FORCE, "absolute trigger threshold s_i2, eq. (16)", CHANNELS),
+    "rho_c": ("1", "actuator effectiveness assumed by the controller in eq. (11)", CHANNELS),
+    "fuzzy_centers": ("rad/s", "centre of the Gaussian fuzzy memberships on the body rates"),
+    "fuzzy_width": ("rad/s", "width of the Gaussian fuzzy memberships"),
+    "m": ("kg", "mass known to the controller"),
+    "g": ("m/s2", "gravitational acceleration"),
+    "a": ("m", "arm length known to the controller"),
+    "Ix": ("kg.m2", "roll inertia known to the controller"),
+    "Iy": ("kg.m2", "pitch inertia known to the controller"),
+    "Iz": ("kg.m2", "yaw inertia known to the controller"),
+    "R_d": ("s", "filter constant of the phi_d/theta_d differentiator (filter of eq. 4)"),
+    "L1_d": ("1", "gain L1 of the phi_d/theta_d differentiator"),
+    "L2_d": ("1", "gain L2 of the phi_d/theta_d differentiator"),
+    "attitude_reference": (None, "phi_d, theta_d, tau_T from 'transmitted' u_a or 'intermediate' beta"),
+    "thrust_floor": ("1", "u_4 + m g is kept >= thrust_floor*m*g in the conversion to tau_T"),
+    "tilt_max": ("rad", "bound on phi_d and theta_d"),
+    "scheme": (None, "'FTCFB' (paper), 'CFB' or 'DSC' baseline"),
+    "trigger": (None, "'event' (relative threshold, eq. 16) or 'time' (transmit every step)"),
+    "n_sub": (None, "internal RK4 sub-steps per communication step"),
+}
+
+_MEAS = CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)
+_REF = ("psi_d", "z_d", "x_d", "y_d")
+_REF_DOT = tuple(f"{r}_dot" for r in _REF)
+INPUTS = (
+    [Var(n, "input", "continuous", u, f"measured {n}", start=0.0) for n, u in zip(_MEAS, _POS + _VEL)]
+    + [Var(n, "input", "continuous", u, f"reference {n}, Sect. 5", start=0.0)
+       for n, u in zip(_REF, ("rad", "m", "m", "m"))]
+    + [Var(n, "input", "continuous", u, f"reference derivative {n}", start=0.0)
+       for n, u in zip(_REF_DOT, ("rad/s", "m/s", "m/s", "m/s"))]
+)
+_INPUT_NAMES = tuple(v.name for v in INPUTS)
+EXTRA_PARAMETERS = [
+    Var("internal_reference", "parameter", "fixed", None,
+        "true: generate the Sect. 5 reference internally and ignore the reference inputs",
+        start=False, type="Boolean"),
+]
+
+_FT = _INPUT_NAMES  # direct feedthrough: the sample at t_k determines the outputs at t_k
+OUTPUTS = (
+    [Var("tau_T", "output", "continuous", "N", "total thrust command (held between events)", depends_on=_FT),
+     Var("tau_phi", "output", "continuous", "N", "roll input u_a_1 (held)", depends_on=_FT),
+     Var("tau_theta", "output", "continuous", "N", "pitch input u_a_2 (held)", depends_on=_FT),
+     Var("tau_psi", "output", "continuous", "N.m", "yaw torque u_a_3 (held)", depends_on=_FT),
+     Var("phi_d", "output", "continuous", "rad", "desired roll from the position loop", depends_on=_FT),
+     Var("theta_d", "output", "continuous", "rad", "desired pitch from the position loop", depends_on=_FT)]
+    + [Var(f"u_a_{i}", "output", "continuous", u, f"held channel input u_a of channel {i} ({c}), eq. (26)",
+           depends_on=_FT) for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
+    + [Var(f"beta_{i}", "output", "continuous", u, f"intermediate law beta of channel {i} ({c}), eq. (15)",
+           depends_on=_FT) for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
+    + [Var(f"v1_{i}", "output", "continuous", u, f"tracking error eta - eta_d of channel {i} ({c})",
+           depends_on=_FT) for i, (c, u) in enumerate(zip(CHANNELS, _POS), start=1)]
+    + [Var(f"event_{i}", "output", "discrete", None, f"channel {i} ({c}) transmits at this sample",
+           type="Boolean", depends_on=_FT) for i, c in enumerate(CHANNELS, start=1)]
+    + [Var(f"n_tx_{i}", "output", "discrete", None, f"transmissions of channel {i} ({c}) up to this sample",
+           type="Integer", depends_on=_FT) for i, c in enumerate(CHANNELS, start=1)]
+    + [Var(f"Lambda_hat_{i}", "output", "continuous", u, f"bias estimate Lambda_hat of channel {i} ({c}), eq. (13)")
+       for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
+    + [Var(f"Gamma_hat_{i}", "output", "continuous", "1", f"fuzzy weight-norm estimate Gamma_hat of channel {i} ({c}), eq. (14)")
+       for i, c in enumerate(ATTITUDE, start=1)]
+)
+
+DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
+
+
+class EventTriggeredControllerAdapter(Fmi2Slave):
+    """Adaptive finite-time command-filtered backstepping with fuzzy approximation and
+    relative-threshold event-triggered transmission, eqs. (4)-(28)."""
+
+    description = "Event-triggered adaptive finite-time fault-tolerant quadrotor controller, eqs. (4)-(28) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"
+    VARIABLES = parameter_vars(ControllerParameters(), PARAMETER_DOCS) + EXTRA_PARAMETERS + INPUTS + OUTPUTS
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._time = 0.0
+        self._core = Controller(ControllerParameters())
+        self._out = None
+        register_variables(self, self.VARIABLES, on_input_set=self._mark_dirty)
+
+    def _mark_dirty(self, _name=None) -> None:
+        self._out = None
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._time = start_time
+
+    def exit_initialization_mode(self):
+        params = _collect_parameters(self)  # raises ValueError naming the parameter
+        self._core = Controller(params)
+        self._out = None
+
+    def _sample(self, t: float):
+        if self.internal_reference:
+            ref, ref_dot = paper_reference(t)
+        else:
+            ref = tuple(getattr(self, n) for n in _REF)
+            ref_dot = tuple(getattr(self, n) for n in _REF_DOT)
+        meas = tuple(getattr(self, n) for n in _MEAS)
+        for name, v in zip(_MEAS + _REF + _REF_DOT, meas + tuple(ref) + tuple(ref_dot)):
+            if not math.isfinite(v):
+                raise ValueError(f"input {name} = {v!r} at t = {t:g} s is not finite")
+        return meas[:6], meas[6:], ref, ref_dot
+
+    def output(self):
+        """The control output at the current communication point (cached until an input changes)."""
+        if self._out is None:
+            eta, eta_dot, ref, ref_dot = self._sample(self._time)
+            self._out = self._core.evaluate(self._time, eta, eta_dot, ref, ref_dot)
+        return self._out
+
+    def do_step(self, current_time, step_size):
+        if self._out is None or self._out.t != current_time:
+            self._time = current_time
+            self._out = None
+        out = self.output()
+        self._core.commit(out)
+        self._core.advance(current_time, step_size, out)
+        self._time = current_time + step_size
+        self._out = None
+        return True
+
+
+def _collect_parameters(slave) -> ControllerParameters:
+    return collect(ControllerParameters, slave, PARAMETER_DOCS)
+
+
+def _output_property(fn):
+    return property(lambda self: fn(self, self.output(), self._core))
+
+
+_GETTERS = {
+    "tau_T": lambda s, o, c: o.tau_T,
+    "tau_phi": lambda s, o, c: o.u_a[0],
+    "tau_theta": lambda s, o, c: o.u_a[1],
+    "tau_psi": lambda s, o, c: o.u_a[2],
+    "phi_d": lambda s, o, c: o.eta_d[0],
+    "theta_d": lambda s, o, c: o.eta_d[1],
+}
+for _i in range(6):
+    _GETTERS[f"u_a_{_i + 1}"] = lambda s, o, c, i=_i: o.u_a[i]
+    _GETTERS[f"beta_{_i + 1}"] = lambda s, o, c, i=_i: o.beta[i]
+    _GETTERS[f"v1_{_i + 1}"] = lambda s, o, c, i=_i: o.v1[i]
+    _GETTERS[f"event_{_i + 1}"] = lambda s, o, c, i=_i: bool(o.events[i])
+    _GETTERS[f"n_tx_{_i + 1}"] = lambda s, o, c, i=_i: int(c.transmissions[i] + o.events[i])
+for _name, _fn in _GETTERS.items():
+    setattr(EventTriggeredControllerAdapter, _name, _output_property(_fn))
+for _i in range(6):
+    setattr(EventTriggeredControllerAdapter, f"Lambda_hat_{_i + 1}", property(lambda self, i=_i: self._core.Lambda_hat[i]))
+for _i in range(3):
+    setattr(EventTriggeredControllerAdapter, f"Gamma_hat_{_i + 1}", property(lambda self, i=_i: self._core.Gamma_hat[i]))

@@ -1,0 +1,145 @@
+"""Design parameters of the event-triggered adaptive finite-time controller.
+
+Paper: "Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control for a Quadrotor UAV
+with Actuator Faults", Int. J. Fuzzy Systems (2022), Sect. 3 (eqs. 4-28) and Sect. 5.
+
+Per-channel values are 6-tuples over i = 1..6 = (phi, theta, psi, z, x, y); the fuzzy-adaptive
+values (k2, l2, h) are 3-tuples over the attitude channels. Defaults are the paper's Sect. 5 gains;
+the values the paper leaves open are marked "open" with the reason for the choice.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+N_CHANNELS = 6
+SCHEMES = ("FTCFB", "CFB", "DSC")
+TRIGGER_MODES = ("event", "time")
+ATTITUDE_REFERENCE_SOURCES = ("transmitted", "intermediate")
+
+
+def _rep(v: float, n: int = N_CHANNELS) -> tuple[float, ...]:
+    return (float(v),) * n
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    # --- finite-time command filter, eq. (4) ---
+    R: tuple[float, ...] = field(default=_rep(0.01))  # s
+    L1: tuple[float, ...] = field(default=_rep(8.0))  # 1
+    L2: tuple[float, ...] = field(default=_rep(5.0))  # 1
+    # --- virtual laws (5), (11), (18), (22) and error compensation (6), (12), (19), (23) ---
+    p1: tuple[float, ...] = field(default=_rep(2.0))  # 1/s
+    p2: tuple[float, ...] = field(default=_rep(3.0))  # 1/s
+    q1: tuple[float, ...] = field(default=_rep(3.0))
+    q2: tuple[float, ...] = field(default=_rep(4.0))
+    r1: tuple[float, ...] = field(default=_rep(3.0))
+    r2: tuple[float, ...] = field(default=_rep(4.0))
+    # open: fractional power n = n1/n2 with odd n1, n2 and 1/2 < n < 1 (Sect. 3.1). Of 3/5, 7/9
+    # and 9/11, 3/5 gave the smallest yaw and position errors in the paper's scenario
+    # (docs/DEPARTURES.md, sweep table).
+    n1: int = 3
+    n2: int = 5
+    # --- adaptive laws (13), (14), (24) ---
+    k1: tuple[float, ...] = field(default=_rep(2.0))
+    l1: tuple[float, ...] = field(default=_rep(3.0))
+    k2: tuple[float, ...] = field(default=_rep(2.0, 3))
+    l2: tuple[float, ...] = field(default=_rep(5.0, 3))
+    h: tuple[float, ...] = field(default=_rep(0.1, 3))
+    # --- event trigger (15)-(16), (25)-(27) ---
+    mu: tuple[float, ...] = field(default=_rep(0.5))  # 1, relative threshold in (0, 1)
+    kappa: tuple[float, ...] = field(default=_rep(10.0))
+    s1: tuple[float, ...] = field(default=_rep(5.0))  # N (N m for psi)
+    s2: tuple[float, ...] = field(default=(2.0, 2.0, 2.0, 1.0, 1.0, 1.0))  # N (N m for psi)
+    # Not in the paper's Sect. 5: the controller cannot know the true effectiveness rho_i of
+    # eq. (11); it uses an assumed value (the paper's fault level).
+    rho_c: tuple[float, ...] = field(default=_rep(0.8))  # 1
+    # --- fuzzy logic system (Sect. 2.2), open: inputs are the two body rates that f_i of
+    # eq. (2) depends on; Gaussian memberships exp(-(x-c)^2/(2 w^2)) at these centres ---
+    fuzzy_centers: tuple[float, ...] = (-2.0, -1.0, 0.0, 1.0, 2.0)  # rad/s
+    fuzzy_width: float = 1.0  # rad/s
+    # --- model knowledge used by g_i and the position-to-attitude conversion (Table 1) ---
+    m: float = 2.0  # kg
+    g: float = 9.8  # m/s^2
+    a: float = 0.2  # m
+    Ix: float = 0.55  # kg m^2
+    Iy: float = 0.51  # kg m^2
+    Iz: float = 0.96  # kg m^2
+    # --- open: phi_d_dot, theta_d_dot come from the same finite-time filter (4) fed with
+    # phi_d, theta_d (Assumption 1 gives reference derivatives only for psi, z, x, y) ---
+    R_d: float = 0.01  # s
+    L1_d: float = 8.0
+    L2_d: float = 5.0
+    # open: phi_d, theta_d, tau_T are computed from the transmitted u_a (what the actuators
+    # get) or from the intermediate law beta (paper: from u^f, which no controller can measure)
+    attitude_reference: str = "transmitted"
+    # --- practical limits (not in the paper) ---
+    # thrust positivity: u4 + m g is kept >= this fraction of m g before the conversion
+    thrust_floor: float = 0.1  # 1
+    tilt_max: float = math.radians(60.0)  # rad, bound on phi_d and theta_d
+    # --- variant and transmission ---
+    scheme: str = "FTCFB"
+    trigger: str = "event"
+    # internal RK4 sub-steps per communication step. The filter (4) with R = 0.01 has poles
+    # near 283 rad/s: one RK4 step of 1 ms (h*|s| = 0.28) resolves them; at the 1 ms scenario
+    # step the results did not change with 1, 2, 4 or 8 sub-steps (docs/DEPARTURES.md)
+    n_sub: int = 1
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def n(self) -> float:
+        return self.n1 / self.n2
+
+    @property
+    def g_i(self) -> tuple[float, ...]:
+        return (self.a / self.Ix, self.a / self.Iy, 1.0 / self.Iz, 1.0 / self.m, 1.0 / self.m, 1.0 / self.m)
+
+
+def _check(name: str, value, ok: bool, valid: str) -> None:
+    if not ok:
+        raise ValueError(f"controller parameter {name} = {value!r} is outside the valid range {valid}")
+
+
+_POSITIVE_VECTORS = ("R", "L1", "L2", "p1", "p2", "k1", "l1", "k2", "l2", "h", "kappa", "rho_c")
+_NONNEGATIVE_VECTORS = ("q1", "q2", "r1", "r2", "s2")
+
+
+def validate(c: ControllerParameters) -> None:
+    """Raise ValueError naming the parameter, its value and the valid range."""
+    for f in fields(c):
+        v = getattr(c, f.name)
+        if isinstance(v, tuple) and f.name != "fuzzy_centers":
+            want = 3 if f.name in ("k2", "l2", "h") else N_CHANNELS
+            if len(v) != want:
+                raise ValueError(f"controller parameter {f.name} has {len(v)} entries; it needs {want}")
+            for i, x in enumerate(v, start=1):
+                _check(f"{f.name}_{i}", x, math.isfinite(x), "finite")
+    for name in _POSITIVE_VECTORS:
+        for i, x in enumerate(getattr(c, name), start=1):
+            _check(f"{name}_{i}", x, x > 0, "(0, inf)")
+    for name in _NONNEGATIVE_VECTORS:
+        for i, x in enumerate(getattr(c, name), start=1):
+            _check(f"{name}_{i}", x, x >= 0, "[0, inf)")
+    for i, x in enumerate(c.rho_c, start=1):
+        _check(f"rho_c_{i}", x, 0 < x <= 1, "(0, 1]")
+    for i, (mu, s1, s2) in enumerate(zip(c.mu, c.s1, c.s2), start=1):
+        _check(f"mu_{i}", mu, 0 < mu < 1, "(0, 1)")
+        _check(f"s1_{i}", s1, s1 > s2 / (1 - mu), f"(s2/(1 - mu), inf) = ({s2 / (1 - mu):g}, inf)")
+    for name in ("n1", "n2"):
+        v = getattr(c, name)
+        _check(name, v, isinstance(v, int) and v > 0 and v % 2 == 1, "positive odd integers")
+    _check("n1/n2", c.n1 / c.n2, 0.5 < c.n1 / c.n2 < 1, "(1/2, 1)")
+    for name in ("m", "a", "Ix", "Iy", "Iz", "R_d", "L1_d", "L2_d", "fuzzy_width"):
+        v = getattr(c, name)
+        _check(name, v, math.isfinite(v) and v > 0, "(0, inf)")
+    _check("g", c.g, math.isfinite(c.g) and c.g >= 0, "[0, inf)")
+    _check("fuzzy_centers", c.fuzzy_centers, len(c.fuzzy_centers) >= 1, "at least one centre")
+    _check("thrust_floor", c.thrust_floor, 0 < c.thrust_floor <= 1, "(0, 1]")
+    _check("tilt_max", c.tilt_max, 0 < c.tilt_max < math.pi / 2, "(0, pi/2)")
+    _check("scheme", c.scheme, c.scheme in SCHEMES, str(SCHEMES))
+    _check("trigger", c.trigger, c.trigger in TRIGGER_MODES, str(TRIGGER_MODES))
+    _check("attitude_reference", c.attitude_reference, c.attitude_reference in ATTITUDE_REFERENCE_SOURCES,
+           str(ATTITUDE_REFERENCE_SOURCES))
+    _check("n_sub", c.n_sub, isinstance(c.n_sub, int) and c.n_sub >= 1, "integers >= 1")

@@ -1,0 +1,27 @@
+"""Generic FMI 2 plumbing shared by the project's FMU adapters.
+
+This package is bundled *inside* every FMU (see orchestration/fmubuild.py),
+so it may import only the standard library and pythonfmu -- never fmpy,
+which exists on the master side only.
+"""
+from .variables import (
+    BASE_UNIT_NAMES,
+    CAUSALITIES,
+    SI_UNITS,
+    TYPES,
+    VARIABILITIES,
+    Var,
+    base_unit_exponents,
+    register_variables,
+)
+
+__all__ = [
+    "BASE_UNIT_NAMES",
+    "CAUSALITIES",
+    "SI_UNITS",
+    "TYPES",
+    "VARIABILITIES",
+    "Var",
+    "base_unit_exponents",
+    "register_variables",
+]

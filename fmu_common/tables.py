@@ -1,0 +1,62 @@
+"""Variable tables generated from a frozen parameter dataclass.
+
+A core's parameters live in one frozen dataclass; its FMU exposes each field as a parameter
+(a 6-tuple field `rho` becomes `rho_1` .. `rho_6`). Both adapters build their tables and read
+their values back with these two functions, so the dataclass stays the single source of truth.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Mapping
+
+from .variables import Var
+
+_FMI_TYPE = {float: "Real", int: "Integer", str: "String", bool: "Boolean"}
+
+
+def parameter_vars(defaults, docs: Mapping[str, tuple], variability: str = "fixed") -> list[Var]:
+    """One Var per scalar (per entry of a tuple field).
+
+    docs maps a field name to (unit, description[, channel labels]); the unit may be a tuple with
+    one unit per entry. Fields missing from docs are not exposed."""
+    out = []
+    for f in dataclasses.fields(defaults):
+        if f.name not in docs:
+            continue
+        unit, text, *labels = docs[f.name]
+        value = getattr(defaults, f.name)
+        if isinstance(value, tuple):
+            names = labels[0] if labels else None
+            for i, v in enumerate(value, start=1):
+                u = unit[i - 1] if isinstance(unit, tuple) else unit
+                where = f", channel {i} ({names[i - 1]})" if names else f", entry {i}"
+                out.append(Var(f"{f.name}_{i}", "parameter", variability, u, f"{text}{where}",
+                               start=float(v)))
+        else:
+            typ = _FMI_TYPE[type(value)]
+            start = float(value) if typ == "Real" else value
+            if typ == "Real" and not math.isfinite(start):
+                start = 1e300 if start > 0 else -1e300  # FMI XML has no inf; documented as "none"
+            out.append(Var(f.name, "parameter", variability, unit if typ == "Real" else None, text,
+                           start=start, type=typ))
+    return out
+
+
+def collect(cls, slave, docs: Mapping[str, tuple]):
+    """Rebuild the dataclass from the slave's parameter attributes (validation runs in it)."""
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in docs:
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if isinstance(default, tuple):
+            kwargs[f.name] = tuple(float(getattr(slave, f"{f.name}_{i}")) for i in range(1, len(default) + 1))
+        else:
+            v = getattr(slave, f.name)
+            if isinstance(default, float):
+                v = float(v)
+                if abs(v) >= 1e300:
+                    v = math.copysign(math.inf, v)
+            kwargs[f.name] = v
+    return cls(**kwargs)

@@ -1,0 +1,202 @@
+"""Declarative FMI 2 variable tables and their registration on a pythonfmu slave.
+
+An adapter declares its interface once, as a class attribute::
+
+    class PlantAdapter(Fmi2Slave):
+        VARIABLES = [
+            Var("mass", "parameter", "fixed", "kg", "vehicle mass", start=1.2),
+            Var("thrust", "input", "continuous", "N", "total thrust", start=0.0),
+            Var("pos.z", "output", "continuous", "m", "altitude"),
+        ]
+        def __init__(self, **kw):
+            super().__init__(**kw)
+            register_variables(self, self.VARIABLES)
+
+The same table is read by orchestration/fmubuild.py to post-process the
+modelDescription (units, dependencies, InitialUnknowns), so this module is the
+single source of truth for the interface.
+
+Stdlib + pythonfmu only: this file is bundled inside the FMUs.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping, Optional, Tuple
+
+CAUSALITIES = ("parameter", "input", "output", "local")
+VARIABILITIES = ("fixed", "tunable", "continuous", "discrete", "constant")
+TYPES = ("Real", "Integer", "Boolean", "String")
+
+# Order of the exponent attributes of FMI 2 <BaseUnit>.
+BASE_UNIT_NAMES = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+# unit name -> (BaseUnit exponents, factor). Only units listed here may be used
+# in a Var: the build step needs the exponents to write <UnitDefinitions>, and
+# an unknown string is more likely a typo than a new unit.
+SI_UNITS: dict[str, Tuple[dict[str, int], float]] = {
+    "1": ({}, 1.0),
+    "m": ({"m": 1}, 1.0),
+    "m2": ({"m": 2}, 1.0),
+    "m3": ({"m": 3}, 1.0),
+    "m/s": ({"m": 1, "s": -1}, 1.0),
+    "m/s2": ({"m": 1, "s": -2}, 1.0),
+    "rad": ({"rad": 1}, 1.0),
+    "deg": ({"rad": 1}, math.pi / 180.0),
+    "rad/s": ({"rad": 1, "s": -1}, 1.0),
+    "rad/s2": ({"rad": 1, "s": -2}, 1.0),
+    "N": ({"kg": 1, "m": 1, "s": -2}, 1.0),
+    "N.m": ({"kg": 1, "m": 2, "s": -2}, 1.0),
+    "N/m": ({"kg": 1, "s": -2}, 1.0),
+    "N.s/m": ({"kg": 1, "s": -1}, 1.0),
+    "N.s2": ({"kg": 1, "m": 1}, 1.0),          # thrust coeff. per (rad/s)^2 (rad dropped)
+    "N.m.s2": ({"kg": 1, "m": 2}, 1.0),        # torque coeff. per (rad/s)^2
+    "kg": ({"kg": 1}, 1.0),
+    "kg.m2": ({"kg": 1, "m": 2}, 1.0),
+    "kg/m3": ({"kg": 1, "m": -3}, 1.0),
+    "s": ({"s": 1}, 1.0),
+    "1/s": ({"s": -1}, 1.0),
+    "Hz": ({"s": -1}, 1.0),
+    "W": ({"kg": 1, "m": 2, "s": -3}, 1.0),
+    "V": ({"kg": 1, "m": 2, "s": -3, "A": -1}, 1.0),
+    "A": ({"A": 1}, 1.0),
+    "K": ({"K": 1}, 1.0),
+}
+
+
+def base_unit_exponents(unit: str) -> Tuple[dict[str, int], float]:
+    """(exponents, factor) for a unit of SI_UNITS; KeyError names the known units."""
+    try:
+        return SI_UNITS[unit]
+    except KeyError:
+        raise KeyError(f"unit {unit!r} is not in fmu_common.variables.SI_UNITS "
+                       f"(known: {', '.join(sorted(SI_UNITS))})") from None
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMI scalar variable. See module docstring."""
+    name: str
+    causality: str
+    variability: str
+    unit: Optional[str]
+    description: str
+    start: Any = None
+    attr: Optional[str] = None
+    type: str = "Real"
+    # Outputs only: names of inputs this output depends on *directly* within a
+    # communication point (direct feedthrough). None = depends on state only.
+    depends_on: Optional[Tuple[str, ...]] = None
+
+    def __post_init__(self):
+        if self.causality not in CAUSALITIES:
+            raise ValueError(f"{self.name}: causality {self.causality!r} not in {CAUSALITIES}")
+        if self.variability not in VARIABILITIES:
+            raise ValueError(f"{self.name}: variability {self.variability!r} not in {VARIABILITIES}")
+        if self.type not in TYPES:
+            raise ValueError(f"{self.name}: type {self.type!r} not in {TYPES}")
+        if self.type != "Real" and self.variability == "continuous":
+            raise ValueError(f"{self.name}: only Real variables may be continuous (FMI 2)")
+        if self.causality == "parameter" and self.variability not in ("fixed", "tunable"):
+            raise ValueError(f"{self.name}: a parameter must be fixed or tunable")
+        if self.causality == "input" and self.variability not in ("continuous", "discrete"):
+            raise ValueError(f"{self.name}: an input must be continuous or discrete")
+        if self.causality in ("parameter", "input") and self.start is None:
+            raise ValueError(f"{self.name}: {self.causality}s need a start value (FMI 2)")
+        if self.type == "Real" and self.unit is not None:
+            base_unit_exponents(self.unit)  # raises on unknown unit
+        elif self.type != "Real" and self.unit is not None:
+            raise ValueError(f"{self.name}: only Real variables carry a unit")
+        if self.depends_on is not None:
+            if self.causality != "output":
+                raise ValueError(f"{self.name}: depends_on is only meaningful for outputs")
+            # accept a list for convenience but keep the dataclass hashable
+            object.__setattr__(self, "depends_on", tuple(self.depends_on))
+        if self.attr is None:
+            object.__setattr__(self, "attr", self.name.replace(".", "_"))
+
+    @property
+    def initial(self) -> Optional[str]:
+        """The FMI 2 `initial` attribute we declare (None = leave it out).
+
+        Table from FMI 2.0.x section 2.2.7: parameters are "exact"; inputs and
+        constants must not carry `initial`; outputs/locals are "calculated"
+        (the FMI default, written out explicitly so the tables are
+        unambiguous) unless a start value is given for a continuous/discrete
+        one, which makes it "exact". Fixed/tunable locals may not be "exact".
+        """
+        if self.variability == "constant" or self.causality == "input":
+            return None
+        if self.causality == "parameter":
+            return "exact"
+        if self.start is not None and self.variability in ("continuous", "discrete"):
+            return "exact"
+        return "calculated"
+
+
+_DEFAULTS = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
+_COERCE = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+
+
+def register_variables(slave, table: Optional[Iterable[Var]] = None, *,
+                       on_input_set: Optional[Callable[[str], None]] = None) -> None:
+    """Register every Var of `table` (default: ``slave.VARIABLES``) on a pythonfmu slave.
+
+    The getter/setter are bound to ``slave.<var.attr>``; a missing attribute is
+    created from ``var.start`` (or the type's zero) so the FMU can always be
+    described. `on_input_set(name)` is called after an input or a tunable
+    parameter has been written -- an adapter with direct feedthrough uses it
+    to mark its outputs dirty and recompute them lazily on the next get.
+    """
+    # Imported here so that `Var` tables can be read (e.g. by the build step)
+    # even where pythonfmu's enum import would be unwanted; pythonfmu is always
+    # present inside an FMU.
+    from pythonfmu import Boolean, Integer, Real, String
+    from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
+
+    classes = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+    table = list(slave.VARIABLES if table is None else table)
+    seen = set()
+    for var in table:
+        if var.name in seen:
+            raise ValueError(f"duplicate variable name {var.name!r}")
+        seen.add(var.name)
+        if not hasattr(slave, var.attr):
+            setattr(slave, var.attr,
+                    _DEFAULTS[var.type] if var.start is None else _COERCE[var.type](var.start))
+        kwargs = dict(
+            causality=Fmi2Causality[var.causality],
+            variability=Fmi2Variability[var.variability],
+            description=var.description,
+            getter=_make_getter(slave, var.attr),
+        )
+        if var.initial is not None:
+            kwargs["initial"] = Fmi2Initial[var.initial]
+        if var.variability != "constant":
+            notify = on_input_set if (var.causality == "input" or (
+                var.causality == "parameter" and var.variability == "tunable")) else None
+            kwargs["setter"] = _make_setter(slave, var, _COERCE[var.type], notify)
+        # pythonfmu fills `start` itself from the getter where FMI requires it.
+        slave.register_variable(classes[var.type](var.name, **kwargs))
+
+
+# Factories instead of lambdas in the loop: each closure must capture its own var.
+def _make_getter(slave, attr: str):
+    return lambda: getattr(slave, attr)
+
+
+def _make_setter(slave, var: Var, coerce, notify):
+    attr, name = var.attr, var.name
+    if notify is None:
+        def setter(value):
+            setattr(slave, attr, coerce(value))
+    else:
+        def setter(value):
+            setattr(slave, attr, coerce(value))
+            notify(name)
+    return setter
+
+
+def table_by_name(table: Iterable[Var]) -> Mapping[str, Var]:
+    """Name -> Var, for adapters that need to look a declaration up."""
+    return {v.name: v for v in table}

@@ -1,0 +1,351 @@
+"""Thin, name-based wrapper over fmpy.fmi2.FMU2Slave with readable errors.
+
+Empirical findings (pythonfmu 0.7.0 FMUs under fmpy 0.3.32, Linux; see
+tests/test_fmu_plumbing.py, which pins the ones we rely on):
+
+* The FMU's binary has no libpython of its own: it runs in the master's
+  interpreter and shares sys.modules (hence the private-import shim in
+  fmubuild.py). fmi2Instantiate inserts <unzipdir>/resources into sys.path
+  on *every* instantiation and never removes it; FmuInstance.instantiate
+  puts sys.path back so the host is not polluted.
+* fmi2Instantiate imports resources/<modelIdentifier>.py by module name; if
+  sys.modules still holds that module from an instance whose unzip dir has
+  been deleted, fmi2Instantiate SEGFAULTS. FmuInstance therefore drops that
+  module from sys.modules before and after instantiating (each instance
+  runs the shim of its own extracted copy).
+* Slave raises in exit_initialization_mode / do_step / a setter (fmi2SetReal
+  etc.): the call returns fmi2Fatal (4), not fmi2Error. The logger receives
+  one message with status 4, category NULL and the text
+  "Fatal py exception encountered: [exitInitializationMode] PyObject_CallMethod
+  \nValueError('rho_1 = 1.5 outside (0, 1]')" -- i.e. the method name and
+  repr() of the exception, no traceback. fmpy then raises
+  FMICallException("fmi2ExitInitializationMode failed with status 4 (fatal).").
+  FmuError keeps all messages and shows that last line. After fatal, only
+  freeInstance is legal (close() does only that).
+* do_step returning False: fmi2DoStep returns fmi2Discard (2) with nothing
+  logged; fmpy raises FMICallException for it too (it raises for > warning).
+* Slave.log(msg) messages are queued and delivered to the logger after the
+  FMI call returns, with category "logAll" for status ok (or
+  "logStatus<Status>"), instance name = our instance name.
+* The logger is variadic in C; fmpy's addLoggerProxy() formats the message
+  natively and forwards it to the Python function it finds in the struct --
+  but it keeps that function in ONE static C variable (s_logger, seen with
+  nm) for the whole process: per-instance ctypes loggers would receive each
+  other's messages and leave a dangling pointer once collected. So a
+  single module-level logger dispatches by instance name to the live
+  FmuInstance (names must be unique among live instances) and falls back to
+  fmpy's printLogMessage for FMUs not run through this wrapper. Each
+  instance still gets its own callbacks struct (fmpy.fmi2.defaultCallbacks
+  is a module global shared by every FMU).
+"""
+from __future__ import annotations
+
+import difflib
+import shutil
+import sys
+import tempfile
+from ctypes import byref, c_double
+from pathlib import Path
+from typing import Iterable, Mapping, Optional, Sequence
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    defaultCallbacks,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Real,
+    fmi2ValueReference,
+)
+
+from fmpy.fmi1 import printLogMessage
+
+_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+
+
+def _status_label(status: Optional[int]) -> str:
+    return _STATUS[status] if status is not None and 0 <= status < len(_STATUS) else str(status)
+
+
+# Live instances by instance name, for the process-wide logger (see top).
+_LIVE: dict[str, "FmuInstance"] = {}
+
+
+def _dispatch_log(component, instance_name, status, category, message):
+    name = instance_name.decode("utf-8", "replace") if instance_name else ""
+    inst = _LIVE.get(name)
+    if inst is None:
+        try:
+            printLogMessage(component, instance_name, status, category, message or b"")
+        except Exception:
+            pass
+        return
+    inst._logger(status, category, message)
+
+
+_C_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)  # module lifetime: never collected
+
+
+class FmuError(RuntimeError):
+    """An FMI call failed. str() names the FMU, the call, the time and what the FMU logged."""
+
+    def __init__(self, instance_name: str, function: str, time: Optional[float],
+                 messages: Sequence[str], status: Optional[int] = None):
+        self.instance_name = instance_name
+        self.function = function
+        self.time = time
+        self.messages = list(messages)
+        self.status = status
+        super().__init__(str(self))
+
+    @property
+    def fmu_message(self) -> str:
+        """The FMU's own last logged line, e.g. 'ValueError: rho_1 = 1.5 outside (0, 1]'."""
+        for m in reversed(self.messages):
+            lines = [ln for ln in m.strip().splitlines() if ln.strip()]
+            if lines:
+                return lines[-1].strip()
+        return ""
+
+    def __str__(self) -> str:
+        t = "?" if self.time is None else f"{self.time:g}"
+        head = f"FMU {self.instance_name!r}: {self.function} failed at t={t}"
+        if self.status is not None:
+            head += f" (status {_status_label(self.status)})"
+        if self.fmu_message:
+            return f"{head}: {self.fmu_message}"
+        if self.status == 2 and self.function == "fmi2DoStep":
+            return f"{head}: the slave's do_step returned False (nothing was logged)"
+        return f"{head}: the FMU logged nothing"
+
+
+class FmuInstance:
+    """One co-simulation instance of an FMU file, addressed by variable names."""
+
+    def __init__(self, path, instance_name: Optional[str] = None, *, echo_log: bool = False):
+        self.path = Path(path)
+        self.model_description = read_model_description(str(self.path))
+        md = self.model_description
+        if md.coSimulation is None:
+            raise ValueError(f"{self.path} has no CoSimulation interface")
+        self.instance_name = instance_name or md.modelName
+        self.echo_log = echo_log
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.messages: list[tuple[int, str, str]] = []   # (status, category, message)
+        self.time: Optional[float] = None
+        self._unzipdir = extract(str(self.path), unzipdir=tempfile.mkdtemp(prefix="fmuinst_"))
+        self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzipdir,
+                              modelIdentifier=md.coSimulation.modelIdentifier,
+                              instanceName=self.instance_name)
+        self._instantiated = False
+        self._fatal = False
+        self._closed = False
+        self._vr_cache: dict[tuple, object] = {}
+        self._out_cache: dict[int, object] = {}
+        # Raw ctypes entry points for the fast path (no fmpy per-call wrapper).
+        self._raw_get_real = self._fmu._functions["fmi2GetReal"]
+        self._raw_set_real = self._fmu._functions["fmi2SetReal"]
+        self._raw_do_step = self._fmu._functions["fmi2DoStep"]
+
+    # ------------------------------------------------------------------ names
+
+    def vr(self, name: str) -> int:
+        """Value reference of `name`; KeyError with close matches if unknown."""
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            close = difflib.get_close_matches(name, self.variables, n=5, cutoff=0.5)
+            hint = f"; close matches: {', '.join(close)}" if close else ""
+            raise KeyError(f"FMU {self.instance_name!r} has no variable {name!r}{hint}") from None
+
+    def vr_array(self, names: Sequence[str]):
+        """ctypes array of the value references of `names` (cached), for get_vrs/set_vrs."""
+        key = tuple(names)
+        arr = self._vr_cache.get(key)
+        if arr is None:
+            for n in key:
+                if self.variables.get(n) is not None and self.variables[n].type != "Real":
+                    raise TypeError(f"{n!r} is {self.variables[n].type}, not Real")
+            arr = (fmi2ValueReference * len(key))(*(self.vr(n) for n in key))
+            self._vr_cache[key] = arr
+        return arr
+
+    # ---------------------------------------------------------- logging/errors
+
+    def _logger(self, status, category, message):
+        # NULL pointers arrive as None (pythonfmu passes category NULL on fatal).
+        cat = category.decode("utf-8", "replace") if category else ""
+        msg = message.decode("utf-8", "replace") if message else ""
+        self.messages.append((status, cat, msg))
+        if self.echo_log:
+            print(f"[{self.instance_name}:{_status_label(status)}:{cat}] {msg}", file=sys.stderr)
+
+    def _fail(self, function: str, status: Optional[int], first_msg: int):
+        if status is not None and status >= 4:
+            self._fatal = True
+        new = [m for (_, _, m) in self.messages[first_msg:]]
+        return FmuError(self.instance_name, function, self.time, new, status)
+
+    def _call(self, function: str, fn, *args):
+        n = len(self.messages)
+        try:
+            return fn(*args)
+        except FMICallException as e:
+            raise self._fail(function, e.status, n) from None
+
+    # ------------------------------------------------------------- lifecycle
+
+    def instantiate(self, visible: bool = False) -> "FmuInstance":
+        other = _LIVE.get(self.instance_name)
+        if other is not None and other is not self:
+            raise ValueError(f"an FmuInstance named {self.instance_name!r} is already live; "
+                             "instance names must be unique (they route the FMU's log)")
+        _LIVE[self.instance_name] = self
+        cb = fmi2CallbackFunctions()
+        cb.logger = _C_LOGGER
+        cb.allocateMemory = defaultCallbacks.allocateMemory
+        cb.freeMemory = defaultCallbacks.freeMemory
+        try:
+            from fmpy.logging import addLoggerProxy   # formats the C varargs for us
+            addLoggerProxy(byref(cb))
+        except Exception:  # pragma: no cover - platform without the helper
+            pass
+        self._callbacks = cb  # keep alive: the FMU stores the pointer
+        saved_path = list(sys.path)
+        # The C loader imports resources/<modelIdentifier>.py by module name. A
+        # module of that name cached by an earlier (already closed, temp dir
+        # deleted) instance makes fmi2Instantiate segfault, so each instance
+        # imports its own extracted shim and the host keeps none of them.
+        module_name = self.model_description.coSimulation.modelIdentifier
+        sys.modules.pop(module_name, None)
+        try:
+            self._call("fmi2Instantiate", self._fmu.instantiate, visible, cb, True)
+        except Exception as e:
+            if isinstance(e, FmuError):
+                raise
+            raise FmuError(self.instance_name, "fmi2Instantiate", None,
+                           [m for (_, _, m) in self.messages] + [str(e)]) from None
+        finally:
+            sys.path[:] = saved_path   # pythonfmu leaves resources/ on sys.path
+            sys.modules.pop(module_name, None)
+        self._instantiated = True
+        return self
+
+    def setup(self, start_time: float = 0.0, stop_time: Optional[float] = None,
+              tolerance: Optional[float] = None) -> None:
+        self.time = start_time
+        self._call("fmi2SetupExperiment", self._fmu.setupExperiment, tolerance, start_time, stop_time)
+
+    def enter_init(self) -> None:
+        self._call("fmi2EnterInitializationMode", self._fmu.enterInitializationMode)
+
+    def exit_init(self) -> None:
+        self._call("fmi2ExitInitializationMode", self._fmu.exitInitializationMode)
+
+    def do_step(self, t: float, dt: float) -> None:
+        """One communication step from t to t+dt (FmuError on discard/error/fatal)."""
+        self.time = t
+        n = len(self.messages)
+        status = self._raw_do_step(self._fmu.component, c_double(t), c_double(dt), 1)
+        if status > 1:
+            raise self._fail("fmi2DoStep", status, n)
+        self.time = t + dt
+
+    def terminate(self) -> None:
+        self._call("fmi2Terminate", self._fmu.terminate)
+
+    def close(self) -> None:
+        """Free the instance (after a fatal error only freeInstance is legal) and the temp dir."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self._instantiated:
+                self._fmu.freeInstance()
+            else:
+                self._fmu.freeLibrary()
+        finally:
+            if _LIVE.get(self.instance_name) is self:
+                del _LIVE[self.instance_name]
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+
+    def __enter__(self) -> "FmuInstance":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---------------------------------------------------------------- values
+
+    def set(self, names: Sequence[str], values: Sequence[float]) -> None:
+        """Set Real variables by name."""
+        self.set_vrs(self.vr_array(names), values)
+
+    def get(self, names: Sequence[str]) -> list[float]:
+        """Get Real variables by name."""
+        return self.get_vrs(self.vr_array(names))
+
+    def get_vrs(self, vrs, out=None) -> list[float]:
+        """Fast path: raw fmi2GetReal on a vr_array(); returns a list, or fills `out`
+        (any mutable sequence / numpy array) and returns it."""
+        n = len(vrs)
+        buf = self._out_cache.get(n)
+        if buf is None:
+            buf = self._out_cache[n] = (fmi2Real * n)()
+        first = len(self.messages)
+        status = self._raw_get_real(self._fmu.component, vrs, n, buf)
+        if status > 1:
+            raise self._fail("fmi2GetReal", status, first)
+        if out is None:
+            return buf[:]
+        out[:] = buf
+        return out
+
+    def set_vrs(self, vrs, values) -> None:
+        """Fast path: raw fmi2SetReal on a vr_array()."""
+        n = len(vrs)
+        buf = (fmi2Real * n)(*values)
+        first = len(self.messages)
+        status = self._raw_set_real(self._fmu.component, vrs, n, buf)
+        if status > 1:
+            raise self._fail("fmi2SetReal", status, first)
+
+    def set_parameters(self, params: Mapping[str, object]) -> None:
+        """Set variables of any type by name, grouped into one FMI call per type."""
+        groups: dict[str, tuple[list[int], list]] = {}
+        for name, value in params.items():
+            v = self.variables.get(name)
+            if v is None:
+                self.vr(name)  # raises the KeyError with close matches
+            t = v.type
+            if t == "Real":
+                value = float(value)
+            elif t in ("Integer", "Enumeration"):
+                if isinstance(value, float) and not value.is_integer():
+                    raise TypeError(f"{name!r} is {t}; got non-integral {value!r}")
+                value, t = int(value), "Integer"
+            elif t == "Boolean":
+                value = bool(value)
+            elif t == "String":
+                value = str(value)
+            else:
+                raise TypeError(f"{name!r}: unsupported type {t}")
+            vrs, vals = groups.setdefault(t, ([], []))
+            vrs.append(v.valueReference)
+            vals.append(value)
+        setters = {"Real": self._fmu.setReal, "Integer": self._fmu.setInteger,
+                   "Boolean": self._fmu.setBoolean, "String": self._fmu.setString}
+        for t, (vrs, vals) in groups.items():
+            self._call(f"fmi2Set{t}", setters[t], vrs, vals)
+
+    def get_value(self, name: str):
+        """Typed get of a single variable of any type (slow path)."""
+        v = self.variables.get(name)
+        if v is None:
+            self.vr(name)
+        getter = {"Real": self._fmu.getReal, "Integer": self._fmu.getInteger,
+                  "Enumeration": self._fmu.getInteger, "Boolean": self._fmu.getBoolean,
+                  "String": self._fmu.getString}[v.type]
+        return self._call(f"fmi2Get{'Integer' if v.type == 'Enumeration' else v.type}",
+                          getter, [v.valueReference])[0]

@@ -1,0 +1,210 @@
+"""Report figures of a co-simulation result (see results.py for the result format).
+
+Figures are built as matplotlib.figure.Figure objects with an Agg canvas attached, never
+through pyplot: that needs no global matplotlib.use("Agg") (which would break a user's
+interactive session or notebook) and works on headless CI. Each plot_* function draws into
+`fig` (cleared first) or a new Figure and returns it; save_all writes the PNGs.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence, Union
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .results import CHANNELS, PAPER_TABLE2, _per_channel, event_times
+
+PathLike = Union[str, Path]
+
+# Channel display names and units; attitude in rad as in the paper's Fig. 2.
+_SYM = {"phi": r"\phi", "theta": r"\theta", "psi": r"\psi", "z": "z", "x": "x", "y": "y"}
+_TEX = {ch: f"${s}$" for ch, s in _SYM.items()}
+_NAME = {"phi": "roll", "theta": "pitch", "psi": "yaw", "z": "altitude", "x": "x position",
+         "y": "y position"}
+_UNIT = {"phi": "rad", "theta": "rad", "psi": "rad", "z": "m", "x": "m", "y": "m"}
+# Held inputs u_a: forces for every channel except yaw, which is a torque (controller core).
+_U_UNIT = {"phi": "N", "theta": "N", "psi": "N m", "z": "N", "x": "N", "y": "N"}
+# Reference of each output: phi_d/theta_d come from the position loop, the rest are commands.
+_REF = {"phi": "phi_d", "theta": "theta_d", "psi": "psi_d", "z": "z_d", "x": "x_d", "y": "y_d"}
+
+# Panel positions in the 3x2 grid: attitude down the left column, position down the right.
+_GRID = {"phi": (0, 0), "theta": (1, 0), "psi": (2, 0), "z": (0, 1), "x": (1, 1), "y": (2, 1)}
+
+
+def _figure(fig: Figure | None, *, size=(11.0, 8.0)) -> Figure:
+    if fig is None:
+        fig = Figure(figsize=size, layout="constrained")
+        FigureCanvasAgg(fig)
+    else:
+        fig.clear()
+    return fig
+
+
+def _six_axes(fig: Figure) -> dict[str, object]:
+    """Six channel panels sharing the time axis, in the _GRID layout."""
+    axs = fig.subplots(3, 2, sharex=True, squeeze=False)
+    for ax in axs[-1]:
+        ax.set_xlabel("time t [s]")
+    return {ch: axs[r][c] for ch, (r, c) in _GRID.items()}
+
+
+def _field(result, name):
+    return np.asarray(result[name], dtype=float) if name in result.dtype.names else None
+
+
+def _style(ax, *, legend_loc="best"):
+    ax.grid(True, alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:  # fields may be missing: no empty legend
+        ax.legend(loc=legend_loc, fontsize="small")
+    ax.margins(x=0)
+
+
+# --------------------------------------------------------------------------- figures
+
+def plot_tracking(result: np.ndarray, *, fig: Figure | None = None) -> Figure:
+    """Outputs vs references per channel (paper's Fig. 2); reference dashed."""
+    fig = _figure(fig)
+    t = _field(result, "time")
+    for i, (ch, ax) in enumerate(_six_axes(fig).items()):
+        y = _field(result, f"plant.{ch}")
+        ref = _field(result, f"controller.{_REF[ch]}")
+        if y is not None:
+            ax.plot(t, y, color="C0", lw=1.4, label=f"{_TEX[ch]}")
+        if ref is not None:
+            ax.plot(t, ref, color="C3", lw=1.2, ls="--", label=f"${_SYM[ch]}_d$")
+        ax.set_title(f"{_NAME[ch]} {_TEX[ch]}: output vs reference")
+        ax.set_ylabel(f"{_TEX[ch]} [{_UNIT[ch]}]")
+        _style(ax)
+    fig.suptitle("Tracking performance")
+    return fig
+
+
+def plot_errors(result: np.ndarray, *, t_settle: float = 12.0, fig: Figure | None = None) -> Figure:
+    """Tracking errors v1_i = eta_i - eta_d,i with the t >= t_settle metrics window shaded."""
+    fig = _figure(fig)
+    t = _field(result, "time")
+    after = t >= t_settle
+    for i, (ch, ax) in enumerate(_six_axes(fig).items(), start=1):
+        v1 = _field(result, f"controller.v1_{i}")
+        ax.plot(t, v1, color="C0", lw=1.2)
+        ax.axhline(0.0, color="k", lw=0.6)
+        if after.any():
+            ax.axvspan(t_settle, t[-1], color="C2", alpha=0.12, lw=0,
+                       label=f"t $\\geq$ {t_settle:g} s")
+            peak = float(np.max(np.abs(v1[after])))
+            ax.text(0.98, 0.95, f"max|$v_{{1,{i}}}$| (t$\\geq${t_settle:g} s) = {peak:.3g} {_UNIT[ch]}",
+                    transform=ax.transAxes, ha="right", va="top", fontsize=8,
+                    bbox=dict(boxstyle="round", fc="white", alpha=0.8, lw=0.5))
+        ax.set_title(f"{_NAME[ch]} error $v_{{1,{i}}}$ ({ch})")
+        ax.set_ylabel(f"$v_{{1,{i}}}$ [{_UNIT[ch]}]")
+        _style(ax, legend_loc="lower right")  # upper right holds the max|v1| box
+    fig.suptitle("Tracking errors")
+    return fig
+
+
+def plot_controls(result: np.ndarray, *, fig: Figure | None = None) -> Figure:
+    """Held actuator values u_a_i (zero-order hold), beta_i thin, event instants as ticks."""
+    fig = _figure(fig)
+    t = _field(result, "time")
+    for i, (ch, ax) in enumerate(_six_axes(fig).items(), start=1):
+        beta = _field(result, f"controller.beta_{i}")
+        ua = _field(result, f"controller.u_a_{i}")
+        if beta is not None:
+            ax.plot(t, beta, color="0.55", lw=0.6, label=rf"$\beta_{i}$ (before trigger)")
+        if ua is not None:
+            ax.plot(t, ua, color="C0", lw=1.1, drawstyle="steps-post", label=rf"$u_{{a,{i}}}$ (held)")
+        te = event_times(result, i)
+        title = f"{_NAME[ch]} channel {i} ({ch}): control"
+        if te is not None:
+            # x in data, y in axes coordinates: ticks sit on the bottom edge whatever the scale.
+            ax.plot(te, np.full(te.size, 0.03), ls="none", marker="|", ms=5, mew=0.6,
+                    color="C3", transform=ax.get_xaxis_transform(), label="events")
+            title += f", {te.size} transmissions"
+        ax.set_title(title)
+        ax.set_ylabel(f"$u_{{a,{i}}}$ [{_U_UNIT[ch]}]")
+        _style(ax, legend_loc="upper right")
+    fig.suptitle("Control inputs sent to the actuators (event-triggered)")
+    return fig
+
+
+def plot_transmissions(result: np.ndarray, *, time_triggered_count=None,
+                       paper: Sequence[int] | None = PAPER_TABLE2,
+                       fig: Figure | None = None) -> Figure:
+    """Grouped bars per channel: ours (event-triggered), time-triggered, paper's Table 2.
+
+    time_triggered_count: one int (every sample transmits on every channel) or six ints."""
+    fig = _figure(fig, size=(10.0, 5.0))
+    ours = []
+    for i in range(1, 7):
+        te = event_times(result, i)
+        ours.append(None if te is None else int(te.size))
+    series = [("this run, event-triggered", ours, "C0")]
+    if time_triggered_count is not None:
+        series.append(("time-triggered", _per_channel(time_triggered_count), "0.6"))
+    if paper is not None:
+        series.append(("paper, Table 2", _per_channel(paper), "C1"))
+    ax = fig.subplots()
+    x = np.arange(6)
+    w = 0.8 / len(series)
+    for k, (label, vals, color) in enumerate(series):
+        h = [np.nan if v is None else v for v in vals]
+        bars = ax.bar(x + (k - (len(series) - 1) / 2) * w, h, w, label=label, color=color)
+        ax.bar_label(bars, labels=["" if v is None else str(v) for v in vals],
+                     fontsize=7, padding=2, rotation=90 if len(series) > 2 else 0)
+    ax.set_xticks(x, [f"{_TEX[c]}\n({c})" for c in CHANNELS])
+    ax.set_ylabel("transmissions [count]")
+    ax.set_title("Transmissions per channel")
+    ax.margins(y=0.18)  # headroom for the value labels
+    ax.legend(loc="upper left", fontsize="small")
+    ax.grid(True, axis="y", alpha=0.3)
+    return fig
+
+
+def plot_adaptive(result: np.ndarray, *, fig: Figure | None = None) -> Figure:
+    """Adaptive estimates Lambda_hat_1..6 and Gamma_hat_1..3 (panels only for present fields)."""
+    fig = _figure(fig, size=(11.0, 4.5))
+    t = _field(result, "time")
+    groups = [(r"\hat\Lambda", "Lambda_hat", 6), (r"\hat\Gamma", "Gamma_hat", 3)]
+    present = [(tex, base, [(j, _field(result, f"controller.{base}_{j}")) for j in range(1, n + 1)])
+               for tex, base, n in groups]
+    present = [(tex, base, [(j, y) for j, y in s if y is not None]) for tex, base, s in present]
+    present = [g for g in present if g[2]]
+    if not present:
+        ax = fig.subplots()
+        ax.text(0.5, 0.5, "no adaptive estimates in this result", ha="center", va="center",
+                transform=ax.transAxes)
+        ax.set_axis_off()
+        return fig
+    axs = fig.subplots(1, len(present), squeeze=False)[0]
+    for ax, (tex, base, series) in zip(axs, present):
+        for j, y in series:
+            label = f"${tex}_{j}$" + (f" ({CHANNELS[j - 1]})" if base == "Lambda_hat" else "")
+            ax.plot(t, y, lw=1.2, label=label)
+        ax.set_title(f"adaptive estimates ${tex}_i$")
+        ax.set_xlabel("time t [s]")
+        ax.set_ylabel(f"${tex}_i$ [-]")
+        _style(ax)
+    fig.suptitle("Adaptive parameter estimates")
+    return fig
+
+
+def save_all(result: np.ndarray, folder: PathLike, *, prefix: str = "", t_settle: float = 12.0,
+             time_triggered_count=None, dpi: int = 150) -> list[Path]:
+    """Write every figure as <folder>/<prefix><name>.png; returns the paths written."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    figures = {
+        "tracking": lambda: plot_tracking(result),
+        "errors": lambda: plot_errors(result, t_settle=t_settle),
+        "controls": lambda: plot_controls(result),
+        "transmissions": lambda: plot_transmissions(result, time_triggered_count=time_triggered_count),
+        "adaptive": lambda: plot_adaptive(result),
+    }
+    paths = []
+    for name, make in figures.items():
+        path = folder / f"{prefix}{name}.png"
+        make().savefig(path, dpi=dpi)
+        paths.append(path)
+    return paths

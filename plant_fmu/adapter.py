@@ -1,0 +1,130 @@
+"""FMI 2.0 co-simulation adapter of the quadrotor plant: maps variables onto plant_fmu.dynamics.
+
+Thin by design: parameters are collected into PlantParameters (which validates them) when the
+master leaves initialization mode, and do_step calls Plant.step once. The faulted inputs u_f and
+bias values b are outputs with direct feedthrough: they are computed from the current inputs
+when read.
+"""
+from __future__ import annotations
+
+import math
+
+from pythonfmu import Fmi2Slave
+
+from fmu_common.tables import collect, parameter_vars
+from fmu_common.variables import Var, register_variables
+
+from .dynamics import Plant
+from .parameters import CHANNELS, PlantParameters
+
+_FORCE = ("N", "N", "N.m", "N", "N", "N")  # channel input units (eq. 1 scales tau_phi, tau_theta by a)
+_ACC = ("rad/s2", "rad/s2", "rad/s2", "m/s2", "m/s2", "m/s2")
+_POS = ("rad", "rad", "rad", "m", "m", "m")
+_VEL = ("rad/s", "rad/s", "rad/s", "m/s", "m/s", "m/s")
+
+PARAMETER_DOCS = {
+    "m": ("kg", "mass, Table 1"),
+    "g": ("m/s2", "gravitational acceleration, Table 1"),
+    "a": ("m", "arm length (centre to propeller shaft), Table 1"),
+    "Ix": ("kg.m2", "roll moment of inertia, Table 1"),
+    "Iy": ("kg.m2", "pitch moment of inertia, Table 1"),
+    "Iz": ("kg.m2", "yaw moment of inertia, Table 1"),
+    "Jr": ("kg.m2", "rotor moment of inertia, Table 1"),
+    "varpi_r": ("rad/s", "net rotor speed in the gyroscopic term of eq. (1); not given, 0 = symmetric hover"),
+    "rho": ("1", "actuator effectiveness rho_i in (0, 1] of u_f = rho*u + b, eqs. (2)-(3)", CHANNELS),
+    "t_rho": ("s", "onset time of the loss of effectiveness", CHANNELS),
+    "b_amp": (_FORCE, "bias fault amplitude, b = b_amp*sin(b_freq*t + b_phase), Sect. 5", CHANNELS),
+    "b_freq": ("rad/s", "bias fault angular frequency", CHANNELS),
+    "b_phase": ("rad", "bias fault phase", CHANNELS),
+    "b_onset": ("s", "bias fault onset time", CHANNELS),
+    "d_scale": ("1", "disturbance scale; 0 switches the Table 1 disturbances off"),
+    "d_div": ("1", "disturbance d_i = d_scale*sin(pi*t/d_div + d_phase), Table 1", CHANNELS),
+    "d_phase": ("rad", "disturbance phase (pi/2 for the cosines of Table 1)", CHANNELS),
+    "tau_T_min": ("N", "lower thrust limit (rotors cannot pull)"),
+    "tau_T_max": ("N", "upper thrust limit (1e300 = none)"),
+    "torque_max": ("N", "symmetric limit on each torque input (1e300 = none)"),
+    "form": (None, "translation model: 'rigid_body' (eq. 1, force through the attitude) or "
+                   "'channel' (eq. 3, driven by the virtual forces u_4..u_6)"),
+    "n_sub": (None, "RK4 sub-steps per communication step"),
+    "eta0": (_POS, "initial attitude/position, Sect. 5", CHANNELS),
+    "eta_dot0": (_VEL, "initial rates", CHANNELS),
+}
+
+INPUTS = [
+    Var("tau_T", "input", "continuous", "N", "total thrust command tau_T, eq. (1)", start=19.6),
+    Var("tau_phi", "input", "continuous", "N", "roll input tau_phi (eq. 1 multiplies it by a)", start=0.0),
+    Var("tau_theta", "input", "continuous", "N", "pitch input tau_theta (eq. 1 multiplies it by a)", start=0.0),
+    Var("tau_psi", "input", "continuous", "N.m", "yaw torque tau_psi, eq. (1)", start=0.0),
+    Var("u_4", "input", "continuous", "N", "virtual vertical force u_4 (form='channel' only), eq. (3)", start=0.0),
+    Var("u_5", "input", "continuous", "N", "virtual x force u_5 (form='channel' only), eq. (3)", start=0.0),
+    Var("u_6", "input", "continuous", "N", "virtual y force u_6 (form='channel' only), eq. (3)", start=0.0),
+]
+_INPUT_NAMES = tuple(v.name for v in INPUTS)
+
+STATE_NAMES = CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)
+OUTPUTS = (
+    [Var(n, "output", "continuous", u, f"state {n}") for n, u in zip(STATE_NAMES, _POS + _VEL)]
+    + [Var(f"u_f_{i}", "output", "continuous", u, f"faulted input u_f = rho*u + b applied to channel {i} ({c})",
+           depends_on=_INPUT_NAMES)
+       for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
+    + [Var(f"b_{i}", "output", "continuous", u, f"bias fault value of channel {i} ({c})")
+       for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
+)
+
+DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
+
+
+class QuadrotorPlantAdapter(Fmi2Slave):
+    """Quadrotor with actuator faults (loss of effectiveness, bias) and disturbances, eqs. (1)-(3)."""
+
+    description = "Quadrotor UAV with actuator faults and disturbances, eqs. (1)-(3) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"
+    VARIABLES = parameter_vars(PlantParameters(), PARAMETER_DOCS) + INPUTS + OUTPUTS
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._plant = Plant(PlantParameters())
+        register_variables(self, self.VARIABLES)
+        self._publish_state()
+
+    # outputs with direct feedthrough are properties read by the registered getters
+    def _faulted(self, i: int) -> float:
+        self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
+        return self._plant.u_f[i]
+
+    def _torques(self):
+        return (self.tau_phi, self.tau_theta, self.tau_psi)
+
+    def _virtual(self):
+        return (self.u_4, self.u_5, self.u_6)
+
+    def _publish_state(self) -> None:
+        for name, value in zip(STATE_NAMES, self._plant.x):
+            setattr(self, name, value)
+        for i, b in enumerate(self._plant.b, start=1):
+            setattr(self, f"b_{i}", b)
+
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._start_time = start_time
+
+    def exit_initialization_mode(self):
+        params = collect(PlantParameters, self, PARAMETER_DOCS)  # raises ValueError naming the parameter
+        self._plant = Plant(params)
+        self._plant.t = getattr(self, "_start_time", 0.0)
+        self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
+        self._publish_state()
+
+    def do_step(self, current_time, step_size):
+        for name in _INPUT_NAMES:
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise ValueError(f"input {name} = {v!r} at t = {current_time:g} s is not finite")
+        x = self._plant.step(current_time, step_size, self.tau_T, self._torques(), self._virtual())
+        for name, v in zip(STATE_NAMES, x):
+            if not math.isfinite(v):
+                raise ArithmeticError(f"plant state {name} became {v!r} in the step from t = {current_time:g} s")
+        self._publish_state()
+        return True
+
+
+for _i in range(6):
+    setattr(QuadrotorPlantAdapter, f"u_f_{_i + 1}", property(lambda self, i=_i: self._faulted(i)))
