@@ -13,6 +13,7 @@ import math
 
 from pythonfmu import Fmi2Slave
 
+from fmu_common.errors import guarded
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import Var, register_variables
 
@@ -132,6 +133,7 @@ class EventTriggeredControllerAdapter(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._time = start_time
 
+    @guarded
     def exit_initialization_mode(self):
         params = _collect_parameters(self)  # raises ValueError naming the parameter
         self._core = Controller(params)
@@ -144,10 +146,15 @@ class EventTriggeredControllerAdapter(Fmi2Slave):
             ref = tuple(getattr(self, n) for n in _REF)
             ref_dot = tuple(getattr(self, n) for n in _REF_DOT)
         meas = tuple(getattr(self, n) for n in _MEAS)
-        for name, v in zip(_MEAS + _REF + _REF_DOT, meas + tuple(ref) + tuple(ref_dot)):
+        return meas[:6], meas[6:], ref, ref_dot
+
+    def _check_inputs(self, t: float) -> None:
+        """Done in do_step, not in the getters: an exception in a getter would crash pythonfmu
+        (fmu_common/errors.py); a non-finite input only makes the outputs nan until then."""
+        for name in _INPUT_NAMES:
+            v = getattr(self, name)
             if not math.isfinite(v):
                 raise ValueError(f"input {name} = {v!r} at t = {t:g} s is not finite")
-        return meas[:6], meas[6:], ref, ref_dot
 
     def output(self):
         """The control output at the current communication point (cached until an input changes)."""
@@ -156,7 +163,9 @@ class EventTriggeredControllerAdapter(Fmi2Slave):
             self._out = self._core.evaluate(self._time, eta, eta_dot, ref, ref_dot)
         return self._out
 
+    @guarded
     def do_step(self, current_time, step_size):
+        self._check_inputs(current_time)
         if self._out is None or self._out.t != current_time:
             self._time = current_time
             self._out = None

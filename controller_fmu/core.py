@@ -139,8 +139,9 @@ class Controller:
         X[:] = 0.0
         _, a_pos = self._alpha1(X, POS, eta, ref[1:], ref_dot[1:])
         X[_EPS1][POS] = a_pos
-        u_pos = np.zeros(3)  # hover: u_a = 0 before the first transmission
-        _, phi_d, theta_d = self.attitude_reference(u_pos, eta[2])
+        # the first sample always transmits, so u_a(t0) = beta(t0) for either attitude source
+        beta_pos = self._laws(X, POS, eta, eta_dot, ref[1:], ref_dot[1:])[4]
+        _, phi_d, theta_d = self.attitude_reference(beta_pos, eta[2])
         X[_W1] = (phi_d, theta_d)
         eta_d = np.array([phi_d, theta_d, ref[0]])
         eta_d_dot = np.array([0.0, 0.0, ref_dot[0]])

@@ -60,3 +60,24 @@ def collect(cls, slave, docs: Mapping[str, tuple]):
                     v = math.copysign(math.inf, v)
             kwargs[f.name] = v
     return cls(**kwargs)
+
+
+def replace_flat(instance, overrides: Mapping[str, object]):
+    """dataclasses.replace with FMI-style flat names: {'rho_1': 0.5, 'mu_4': 0.3, 'form': 'channel'}."""
+    changes: dict[str, object] = {}
+    names = {f.name for f in dataclasses.fields(instance)}
+    for key, value in overrides.items():
+        if key in names:
+            changes[key] = value
+            continue
+        base, _, idx = key.rpartition("_")
+        if base in names and idx.isdigit() and isinstance(getattr(instance, base), tuple):
+            current = list(changes.get(base, getattr(instance, base)))
+            i = int(idx)
+            if not 1 <= i <= len(current):
+                raise ValueError(f"parameter {key}: index {i} is outside 1..{len(current)}")
+            current[i - 1] = float(value)
+            changes[base] = tuple(current)
+            continue
+        raise KeyError(f"{type(instance).__name__} has no parameter {key!r}")
+    return dataclasses.replace(instance, **changes)

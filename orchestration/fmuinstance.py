@@ -190,9 +190,14 @@ class FmuInstance:
     def _call(self, function: str, fn, *args):
         n = len(self.messages)
         try:
-            return fn(*args)
+            result = fn(*args)
         except FMICallException as e:
             raise self._fail(function, e.status, n) from None
+        # Our adapters refuse bad parameters by logging an error (they cannot raise safely:
+        # fmu_common/errors.py); a call that logged an error has failed whatever it returned.
+        if any(status >= 3 for status, _, _ in self.messages[n:]):
+            raise self._fail(function, 3, n)
+        return result
 
     # ------------------------------------------------------------- lifecycle
 
@@ -261,7 +266,12 @@ class FmuInstance:
             return
         self._closed = True
         try:
-            if self._instantiated:
+            if self._instantiated and self._fatal:
+                # pythonfmu 0.7 releases a slave's Python objects when it reports a Python
+                # exception as fatal and again in fmi2FreeInstance: freeing such an instance
+                # corrupts reference counts and crashes the host later. Leak it instead.
+                pass
+            elif self._instantiated:
                 self._fmu.freeInstance()
             else:
                 self._fmu.freeLibrary()

@@ -13,6 +13,7 @@ from typing import Sequence, Union
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 from .results import CHANNELS, PAPER_TABLE2, _per_channel, event_times
 
@@ -50,13 +51,26 @@ def _six_axes(fig: Figure) -> dict[str, object]:
     return {ch: axs[r][c] for ch, (r, c) in _GRID.items()}
 
 
+def _figure_legend(fig: Figure, *, ncol: int) -> None:
+    """One legend below all panels, from the first artist of each label on any axes."""
+    seen = {}
+    for ax in fig.axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    if seen:
+        # "outside" needs constrained layout (our own figures); a caller's figure gets it inside.
+        outside = isinstance(fig.get_layout_engine(), ConstrainedLayoutEngine)
+        fig.legend(list(seen.values()), list(seen), ncol=ncol, fontsize="small",
+                   loc="outside lower center" if outside else "lower center")
+
+
 def _field(result, name):
     return np.asarray(result[name], dtype=float) if name in result.dtype.names else None
 
 
-def _style(ax, *, legend_loc="best"):
+def _style(ax, *, legend=True, legend_loc="best"):
     ax.grid(True, alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:  # fields may be missing: no empty legend
+    if legend and ax.get_legend_handles_labels()[0]:  # fields may be missing: no empty legend
         ax.legend(loc=legend_loc, fontsize="small")
     ax.margins(x=0)
 
@@ -112,19 +126,22 @@ def plot_controls(result: np.ndarray, *, fig: Figure | None = None) -> Figure:
         beta = _field(result, f"controller.beta_{i}")
         ua = _field(result, f"controller.u_a_{i}")
         if beta is not None:
-            ax.plot(t, beta, color="0.55", lw=0.6, label=rf"$\beta_{i}$ (before trigger)")
+            ax.plot(t, beta, color="0.55", lw=0.6, label=r"$\beta_i$ (law before the trigger)")
         if ua is not None:
-            ax.plot(t, ua, color="C0", lw=1.1, drawstyle="steps-post", label=rf"$u_{{a,{i}}}$ (held)")
+            ax.plot(t, ua, color="C0", lw=1.1, drawstyle="steps-post",
+                    label=r"$u_{a,i}$ (held value sent to the actuator)")
         te = event_times(result, i)
         title = f"{_NAME[ch]} channel {i} ({ch}): control"
         if te is not None:
             # x in data, y in axes coordinates: ticks sit on the bottom edge whatever the scale.
             ax.plot(te, np.full(te.size, 0.03), ls="none", marker="|", ms=5, mew=0.6,
-                    color="C3", transform=ax.get_xaxis_transform(), label="events")
-            title += f", {te.size} transmissions"
+                    color="C3", transform=ax.get_xaxis_transform(), label="transmission instants")
+            title += f", {te.size} transmission" + ("" if te.size == 1 else "s")
         ax.set_title(title)
         ax.set_ylabel(f"$u_{{a,{i}}}$ [{_U_UNIT[ch]}]")
-        _style(ax, legend_loc="upper right")
+        _style(ax, legend=False)
+    # One shared legend: per-panel legends would hide the traces, and all panels look alike.
+    _figure_legend(fig, ncol=3)
     fig.suptitle("Control inputs sent to the actuators (event-triggered)")
     return fig
 
@@ -156,9 +173,9 @@ def plot_transmissions(result: np.ndarray, *, time_triggered_count=None,
     ax.set_xticks(x, [f"{_TEX[c]}\n({c})" for c in CHANNELS])
     ax.set_ylabel("transmissions [count]")
     ax.set_title("Transmissions per channel")
-    ax.margins(y=0.18)  # headroom for the value labels
-    ax.legend(loc="upper left", fontsize="small")
+    ax.margins(y=0.15)  # headroom for the value labels
     ax.grid(True, axis="y", alpha=0.3)
+    _figure_legend(fig, ncol=len(series))  # outside: inside it would cover the value labels
     return fig
 
 

@@ -11,6 +11,7 @@ import math
 
 from pythonfmu import Fmi2Slave
 
+from fmu_common.errors import guarded
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import Var, register_variables
 
@@ -106,6 +107,7 @@ class QuadrotorPlantAdapter(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._start_time = start_time
 
+    @guarded
     def exit_initialization_mode(self):
         params = collect(PlantParameters, self, PARAMETER_DOCS)  # raises ValueError naming the parameter
         self._plant = Plant(params)
@@ -113,6 +115,7 @@ class QuadrotorPlantAdapter(Fmi2Slave):
         self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
         self._publish_state()
 
+    @guarded
     def do_step(self, current_time, step_size):
         for name in _INPUT_NAMES:
             v = getattr(self, name)

@@ -212,7 +212,7 @@ def test_transmission_bars(result):
     fig = plots.plot_transmissions(result, time_triggered_count=N)
     ax = fig.axes[0]
     assert len(ax.patches) == 18  # ours, time-triggered, paper for each of six channels
-    assert len(ax.get_legend().get_texts()) == 3
+    assert len(fig.legends[0].get_texts()) == 3
 
 
 def test_save_all_writes_pngs(result, tmp_path):

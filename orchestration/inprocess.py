@@ -1,0 +1,40 @@
+"""The closed loop of the paper's scenario with the two cores stepped directly in-process.
+
+The same sequencing as the Gauss-Seidel master (controller output at t_k from the state at t_k,
+plant over [t_k, t_k + h]) without any FMI layer: the reference for the benchmark and for the
+tests that check the FMUs add nothing to the numbers.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from controller_fmu.core import Controller
+from controller_fmu.parameters import ControllerParameters
+from controller_fmu.reference import paper_reference
+from fmu_common.tables import replace_flat
+from plant_fmu.dynamics import Plant
+from plant_fmu.parameters import PlantParameters
+
+from .scenario import Scenario
+
+
+def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
+    """Returns arrays: time [s], eta (N+1, 6), v1 (N+1, 6), u_a (N+1, 6), n_tx (6,)."""
+    sc = scenario or Scenario()
+    plant = Plant(replace_flat(PlantParameters(), sc.plant_parameters()))
+    ctrl = Controller(replace_flat(ControllerParameters(), sc.controller))
+    n = int(round(sc.t_stop / sc.h))
+    h = sc.h
+    eta = np.empty((n + 1, 6)); v1 = np.empty((n + 1, 6)); u_a = np.empty((n + 1, 6))
+    for k in range(n + 1):
+        t = k * h
+        x = plant.x
+        ref, ref_dot = paper_reference(t)
+        out = ctrl.evaluate(t, x[:6], x[6:], ref, ref_dot)
+        eta[k] = x[:6]; v1[k] = out.v1; u_a[k] = out.u_a
+        if k == n:
+            break
+        ctrl.commit(out)
+        ctrl.advance(t, h, out)
+        plant.step(t, h, out.tau_T, out.u_a[:3], out.u_a[3:])
+    return {"time": h * np.arange(n + 1), "eta": eta, "v1": v1, "u_a": u_a, "n_tx": ctrl.transmissions.copy()}

@@ -1,0 +1,127 @@
+"""Integration tier: real FMUs built into a temporary folder and co-simulated through fmpy."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+
+from orchestration.build import CONTROLLER, PLANT, fmu_path
+from orchestration.cli import main
+from orchestration.fmubuild import validate
+from orchestration.fmuinstance import FmuError
+from orchestration.inprocess import run_inprocess
+from orchestration.master import SimulationError
+from orchestration.results import channel_metrics, read_csv
+from orchestration.scenario import Scenario, run_closed_loop
+
+pytestmark = pytest.mark.fmu
+NO_FAULTS = {**{f"rho_{i}": 1.0 for i in range(1, 7)}, **{f"b_amp_{i}": 0.0 for i in range(1, 7)}}
+
+
+@pytest.mark.parametrize("spec", [PLANT, CONTROLLER], ids=lambda s: s.model_name)
+def test_fmu_passes_fmpy_validation_with_units(fmu_dir, spec):
+    path = fmu_path(spec, fmu_dir)
+    assert validate(path) == []
+    md = read_model_description(str(path))
+    units = {u.name for u in md.unitDefinitions}
+    assert {"N", "rad", "s"} <= units
+    by_name = {v.name: v for v in md.modelVariables}
+    probe = "tau_T"
+    assert by_name[probe].unit == "N"
+    assert float(md.defaultExperiment.stepSize) == pytest.approx(0.001)
+
+
+@pytest.fixture(scope="module")
+def paper_run(fmu_dir):
+    """The paper's Sect. 5 scenario (faults from 8 s and 10 s, disturbances on) through fmpy."""
+    return run_closed_loop(Scenario(), fmu_dir=fmu_dir, build_missing=False)
+
+
+def test_paper_scenario_tracks_despite_faults(paper_run):
+    """Bounded 20 s run; position within 0.1 m and yaw within 0.05 rad over [12, 20) s."""
+    res = paper_run[:-1]
+    assert res["time"][-1] == pytest.approx(20.0 - 0.001)
+    met = channel_metrics(res, t_settle=12.0)
+    assert met["psi"]["max_abs_after"] < 0.05
+    for ch in ("z", "x", "y"):
+        assert met[ch]["max_abs_after"] < 0.1
+    # event triggering transmits far less often than every step
+    for ch in met:
+        assert met[ch]["transmissions"] < 0.5 * len(res)
+
+
+def test_fmus_reproduce_the_in_process_cores(paper_run):
+    """The FMI layer adds nothing: same transmissions and tracking errors as the bare cores."""
+    ref = run_inprocess(Scenario())
+    n = len(ref["time"])
+    for i in range(6):
+        np.testing.assert_allclose(paper_run[f"controller.v1_{i + 1}"][:n], ref["v1"][:, i], rtol=0, atol=1e-9)
+        assert int(paper_run[f"controller.event_{i + 1}"][:-1].sum()) == ref["n_tx"][i]
+
+
+def test_fault_free_run_matches_nominal_plant(fmu_dir):
+    """Explicit rho = 1, b = 0 on the faulty plant equals a plant whose fault onsets never come."""
+    sc = Scenario(t_stop=2.0, plant={**NO_FAULTS, "d_scale": 0.0})
+    nominal = Scenario(t_stop=2.0, plant={"d_scale": 0.0, **{f"t_rho_{i}": 1e9 for i in range(1, 7)},
+                                          **{f"b_onset_{i}": 1e9 for i in range(1, 7)}})
+    a = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False)
+    b = run_closed_loop(nominal, fmu_dir=fmu_dir, build_missing=False)
+    for s in ("z", "x", "y", "psi"):
+        np.testing.assert_array_equal(a[f"plant.{s}"], b[f"plant.{s}"])
+    faulty = run_closed_loop(Scenario(t_stop=2.0, plant={"d_scale": 0.0}), fmu_dir=fmu_dir, build_missing=False)
+    assert np.abs(faulty["plant.z"] - a["plant.z"]).max() > 1e-6
+
+
+@pytest.mark.parametrize("comp, name, value, pattern", [
+    ("controller", "mu_1", 1.5, r"mu_1 = 1\.5 is outside the valid range \(0, 1\)"),
+    ("controller", "s1_5", 1.0, r"s1_5 = 1\.0 is outside"),
+    ("plant", "rho_4", 0.0, r"rho_4 = 0\.0 is outside the valid range \(0, 1\]"),
+    ("plant", "m", -2.0, r"m = -2\.0 is outside the valid range \(0, inf\)"),
+])
+def test_bad_parameter_is_refused_with_its_name(fmu_dir, comp, name, value, pattern):
+    sc = Scenario(t_stop=0.01, **{comp: {name: value}})
+    with pytest.raises(FmuError, match=pattern) as info:
+        run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False)
+    assert "fmi2ExitInitializationMode" in str(info.value)
+    assert comp in str(info.value)
+
+
+def test_divergence_stops_with_channel_time_and_partial_result(fmu_dir):
+    """The paper's 5 ms step diverges; the master names the channel and time and keeps the rows."""
+    with pytest.raises(SimulationError) as info:
+        run_closed_loop(Scenario(h=0.005), fmu_dir=fmu_dir, build_missing=False)
+    e = info.value
+    assert e.channel.startswith("plant.")
+    assert f"t = {e.time:.6g} s" in str(e)
+    assert 0 < e.time < 1.0
+    assert len(e.result) == int(round(e.time / 0.005)) + 1
+    assert np.isfinite(e.result["plant.z"]).all()
+
+
+def test_cli_simulate_writes_consistent_outputs(fmu_dir, tmp_path, capsys):
+    out = tmp_path / "out"
+    code = main(["--fmu-dir", str(fmu_dir), "simulate", "--stop-time", "3", "-o", str(out), "--quiet"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "paper Table 2, event-trig." in printed
+    summary = json.loads((out / "summary.json").read_text())
+    for mode, csv in (("event", "result.csv"), ("time", "result_time_triggered.csv")):
+        res = read_csv(out / csv)[:-1]
+        for i, ch in enumerate(("phi", "theta", "psi", "z", "x", "y"), start=1):
+            assert summary[mode]["channels"][ch]["transmissions"] == int(res[f"controller.event_{i}"].sum())
+    assert summary["time"]["channels"]["z"]["transmissions"] == 3000
+    for png in ("tracking", "errors", "controls", "transmissions", "adaptive"):
+        assert (out / f"{png}.png").stat().st_size > 10_000
+
+
+def test_cli_reports_bad_override_and_divergence(fmu_dir, tmp_path, capsys):
+    assert main(["--fmu-dir", str(fmu_dir), "simulate", "--stop-time", "0.1", "-o", str(tmp_path),
+                 "--set", "controller.mu_1=2", "--quiet"]) == 2
+    assert "mu_1 = 2" in capsys.readouterr().err
+    assert main(["--fmu-dir", str(fmu_dir), "simulate", "--step", "0.005", "--trigger", "event",
+                 "-o", str(tmp_path), "--quiet", "--no-plots"]) == 1
+    err = capsys.readouterr().err
+    assert "stopped at t =" in err and (tmp_path / "result_partial.csv").exists()
