@@ -166,7 +166,9 @@ class EventTriggeredControllerAdapter(Fmi2Slave):
     @guarded
     def do_step(self, current_time, step_size):
         self._check_inputs(current_time)
-        if self._out is None or self._out.t != current_time:
+        # the cached output was computed at self._time with the current inputs; the master's
+        # t_k = t0 + k*h and our t + h may differ in the last bit, which is no new sample
+        if self._out is None or abs(self._out.t - current_time) > 1e-9 * max(1.0, abs(current_time)):
             self._time = current_time
             self._out = None
         out = self.output()

@@ -149,23 +149,27 @@ def cmd_bench(args) -> int:
 
     sc = Scenario(t_stop=args.stop_time, h=args.step)
     build(args.fmu_dir)
-    rows = []
+    # what the in-process loop keeps (states, errors, held inputs), and every output
+    same = ([f"plant.{c}" for c in CHANNELS] + [f"controller.v1_{i}" for i in range(1, 7)]
+            + [f"controller.u_a_{i}" for i in range(1, 7)])
+    n = int(round(sc.t_stop / sc.h))
+    best = {}
     for rep in range(args.repeat):
         t0 = time.perf_counter()
-        run_closed_loop(sc, fmu_dir=args.fmu_dir, build_missing=False)
-        t_fmu = time.perf_counter() - t0
-        t0 = time.perf_counter()
         run_inprocess(sc)
-        t_core = time.perf_counter() - t0
-        rows.append((t_fmu, t_core))
-        print(f"run {rep + 1}: through the FMUs {t_fmu:6.2f} s, cores in-process {t_core:6.2f} s, "
-              f"ratio {t_fmu / t_core:5.2f}")
-    best_fmu = min(r[0] for r in rows)
-    best_core = min(r[1] for r in rows)
-    n = int(round(sc.t_stop / sc.h))
-    print(f"best of {args.repeat}: FMUs {best_fmu:.2f} s ({best_fmu / n * 1e6:.0f} us/step), "
-          f"in-process {best_core:.2f} s ({best_core / n * 1e6:.0f} us/step), "
-          f"FMI layer adds {100 * (best_fmu / best_core - 1):.1f} %")
+        times = {"in-process cores": time.perf_counter() - t0}
+        for label, record in (("FMUs, same 18 signals", same), ("FMUs, all 80 outputs", None)):
+            t0 = time.perf_counter()
+            run_closed_loop(sc, fmu_dir=args.fmu_dir, build_missing=False, record=record)
+            times[label] = time.perf_counter() - t0
+        print(f"run {rep + 1}: " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()))
+        for k, v in times.items():
+            best[k] = min(best.get(k, v), v)
+    core = best["in-process cores"]
+    print(f"best of {args.repeat} ({sc.t_stop:g} s at h = {sc.h * 1e3:g} ms, {n} steps):")
+    for k, v in best.items():
+        extra = "" if k == "in-process cores" else f", ratio {v / core:.2f} (FMI layer adds {100 * (v / core - 1):.0f} %)"
+        print(f"  {k:24s} {v:6.2f} s  {v / n * 1e6:5.0f} us/step{extra}")
     return 0
 
 

@@ -84,13 +84,19 @@ class QuadrotorPlantAdapter(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._plant = Plant(PlantParameters())
-        register_variables(self, self.VARIABLES)
+        self._stale = True
+        register_variables(self, self.VARIABLES, on_input_set=self._mark_stale)
         self._publish_state()
 
     # outputs with direct feedthrough are properties read by the registered getters
     def _faulted(self, i: int) -> float:
-        self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
+        if self._stale:  # recomputed once per change of inputs or state, not per variable
+            self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
+            self._stale = False
         return self._plant.u_f[i]
+
+    def _mark_stale(self, _name=None) -> None:
+        self._stale = True
 
     def _torques(self):
         return (self.tau_phi, self.tau_theta, self.tau_psi)
@@ -112,7 +118,8 @@ class QuadrotorPlantAdapter(Fmi2Slave):
         params = collect(PlantParameters, self, PARAMETER_DOCS)  # raises ValueError naming the parameter
         self._plant = Plant(params)
         self._plant.t = getattr(self, "_start_time", 0.0)
-        self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
+        self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())  # b(t0)
+        self._stale = True
         self._publish_state()
 
     @guarded
@@ -126,6 +133,7 @@ class QuadrotorPlantAdapter(Fmi2Slave):
             if not math.isfinite(v):
                 raise ArithmeticError(f"plant state {name} became {v!r} in the step from t = {current_time:g} s")
         self._publish_state()
+        self._stale = True
         return True
 
 
