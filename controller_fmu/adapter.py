@@ -9,11 +9,9 @@ The held values u_a (and tau_T) are therefore the actuator commands for [t_k, t_
 """
 from __future__ import annotations
 
-import math
-
 from pythonfmu import Fmi2Slave
 
-from fmu_common.errors import guarded
+from fmu_common.errors import check_finite_inputs, guarded
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import Var, register_variables
 
@@ -148,13 +146,6 @@ class EventTriggeredControllerAdapter(Fmi2Slave):
         meas = tuple(getattr(self, n) for n in _MEAS)
         return meas[:6], meas[6:], ref, ref_dot
 
-    def _check_inputs(self, t: float) -> None:
-        """Done in do_step, not in the getters: an exception in a getter would crash pythonfmu
-        (fmu_common/errors.py); a non-finite input only makes the outputs nan until then."""
-        for name in _INPUT_NAMES:
-            v = getattr(self, name)
-            if not math.isfinite(v):
-                raise ValueError(f"input {name} = {v!r} at t = {t:g} s is not finite")
 
     def output(self):
         """The control output at the current communication point (cached until an input changes)."""
@@ -165,7 +156,9 @@ class EventTriggeredControllerAdapter(Fmi2Slave):
 
     @guarded
     def do_step(self, current_time, step_size):
-        self._check_inputs(current_time)
+        # checked here, not in the getters: an exception in a getter would crash pythonfmu
+        # (fmu_common/errors.py); a non-finite input only makes the outputs nan until then
+        check_finite_inputs(self, _INPUT_NAMES, current_time)
         # the cached output was computed at self._time with the current inputs; the master's
         # t_k = t0 + k*h and our t + h may differ in the last bit, which is no new sample
         if self._out is None or abs(self._out.t - current_time) > 1e-9 * max(1.0, abs(current_time)):

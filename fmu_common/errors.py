@@ -10,6 +10,7 @@ the message), remember the failure, and make every later fmi2DoStep return fmi2D
 from __future__ import annotations
 
 import functools
+import math
 
 from pythonfmu.enums import Fmi2Status
 
@@ -32,3 +33,11 @@ def guarded(method):
         return True if result is None else result
 
     return wrapper
+
+
+def check_finite_inputs(slave, names, t: float) -> None:
+    """ValueError naming the first input that is nan or inf (called from a guarded do_step)."""
+    for name in names:
+        v = getattr(slave, name)
+        if not math.isfinite(v):
+            raise ValueError(f"input {name} = {v!r} at t = {t:g} s is not finite")

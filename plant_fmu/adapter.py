@@ -11,7 +11,7 @@ import math
 
 from pythonfmu import Fmi2Slave
 
-from fmu_common.errors import guarded
+from fmu_common.errors import check_finite_inputs, guarded
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import Var, register_variables
 
@@ -124,10 +124,7 @@ class QuadrotorPlantAdapter(Fmi2Slave):
 
     @guarded
     def do_step(self, current_time, step_size):
-        for name in _INPUT_NAMES:
-            v = getattr(self, name)
-            if not math.isfinite(v):
-                raise ValueError(f"input {name} = {v!r} at t = {current_time:g} s is not finite")
+        check_finite_inputs(self, _INPUT_NAMES, current_time)
         x = self._plant.step(current_time, step_size, self.tau_T, self._torques(), self._virtual())
         for name, v in zip(STATE_NAMES, x):
             if not math.isfinite(v):
