@@ -146,7 +146,6 @@ class EventTriggeredControllerAdapter(Fmi2Slave):
         meas = tuple(getattr(self, n) for n in _MEAS)
         return meas[:6], meas[6:], ref, ref_dot
 
-
     def output(self):
         """The control output at the current communication point (cached until an input changes)."""
         if self._out is None:

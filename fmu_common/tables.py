@@ -12,6 +12,7 @@ from typing import Mapping
 
 from .variables import Var
 
+_NO_LIMIT = 1e300  # stands for an infinite limit in the modelDescription
 _FMI_TYPE = {float: "Real", int: "Integer", str: "String", bool: "Boolean"}
 
 
@@ -37,7 +38,7 @@ def parameter_vars(defaults, docs: Mapping[str, tuple], variability: str = "fixe
             typ = _FMI_TYPE[type(value)]
             start = float(value) if typ == "Real" else value
             if typ == "Real" and not math.isfinite(start):
-                start = 1e300 if start > 0 else -1e300  # FMI XML has no inf; documented as "none"
+                start = math.copysign(_NO_LIMIT, start)  # FMI XML has no inf; documented as "none"
             out.append(Var(f.name, "parameter", variability, unit if typ == "Real" else None, text,
                            start=start, type=typ))
     return out
@@ -45,21 +46,13 @@ def parameter_vars(defaults, docs: Mapping[str, tuple], variability: str = "fixe
 
 def collect(cls, slave, docs: Mapping[str, tuple]):
     """Rebuild the dataclass from the slave's parameter attributes (validation runs in it)."""
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in docs:
-            continue
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        if isinstance(default, tuple):
-            kwargs[f.name] = tuple(float(getattr(slave, f"{f.name}_{i}")) for i in range(1, len(default) + 1))
-        else:
-            v = getattr(slave, f.name)
-            if isinstance(default, float):
-                v = float(v)
-                if abs(v) >= 1e300:
-                    v = math.copysign(math.inf, v)
-            kwargs[f.name] = v
-    return cls(**kwargs)
+    values = {}
+    for var in parameter_vars(cls(), docs):
+        v = getattr(slave, var.attr)
+        if var.type == "Real" and abs(v) >= _NO_LIMIT:  # the XML stand-in for inf, see above
+            v = math.copysign(math.inf, v)
+        values[var.name] = v
+    return replace_flat(cls(), values)
 
 
 def replace_flat(instance, overrides: Mapping[str, object]):

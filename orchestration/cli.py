@@ -69,7 +69,7 @@ def _scenario_from(args) -> Scenario:
 
 def cmd_simulate(args) -> int:
     from .plots import save_all
-    from .results import channel_metrics, summary, write_csv
+    from .results import summary, write_csv
 
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)

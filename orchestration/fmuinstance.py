@@ -46,7 +46,7 @@ import sys
 import tempfile
 from ctypes import byref, c_double
 from pathlib import Path
-from typing import Iterable, Mapping, Optional, Sequence
+from typing import Mapping, Optional, Sequence
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException

@@ -118,8 +118,9 @@ class QuadrotorPlantAdapter(Fmi2Slave):
         params = collect(PlantParameters, self, PARAMETER_DOCS)  # raises ValueError naming the parameter
         self._plant = Plant(params)
         self._plant.t = getattr(self, "_start_time", 0.0)
-        self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())  # b(t0)
-        self._stale = True
+        # u_f and b at t0 for the current inputs; later input changes mark them stale
+        self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
+        self._stale = False
         self._publish_state()
 
     @guarded
@@ -129,8 +130,8 @@ class QuadrotorPlantAdapter(Fmi2Slave):
         for name, v in zip(STATE_NAMES, x):
             if not math.isfinite(v):
                 raise ArithmeticError(f"plant state {name} became {v!r} in the step from t = {current_time:g} s")
-        self._publish_state()
-        self._stale = True
+        self._publish_state()  # Plant.step left u_f and b at t + h for the current inputs
+        self._stale = False
         return True
 
 
