@@ -13,7 +13,7 @@ from pythonfmu import Fmi2Slave
 
 from fmu_common.errors import check_finite_inputs, guarded
 from fmu_common.tables import collect, parameter_vars
-from fmu_common.variables import Var, register_variables
+from fmu_common.variables import FastRealAccess, Var, register_variables
 
 from .core import Controller
 from .parameters import ControllerParameters
@@ -111,7 +111,7 @@ OUTPUTS = (
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
 
-class EventTriggeredControllerAdapter(Fmi2Slave):
+class EventTriggeredControllerAdapter(FastRealAccess, Fmi2Slave):
     """Adaptive finite-time command-filtered backstepping with fuzzy approximation and
     relative-threshold event-triggered transmission, eqs. (4)-(28)."""
 

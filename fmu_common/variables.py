@@ -177,7 +177,34 @@ def register_variables(slave, table: Optional[Iterable[Var]] = None, *,
                 var.causality == "parameter" and var.variability == "tunable")) else None
             kwargs["setter"] = _make_setter(slave, var, _COERCE[var.type], notify)
         # pythonfmu fills `start` itself from the getter where FMI requires it.
-        slave.register_variable(classes[var.type](var.name, **kwargs))
+        sv = classes[var.type](var.name, **kwargs)
+        slave.register_variable(sv)
+        if var.type == "Real":  # for FastRealAccess
+            slave.__dict__.setdefault("_real_getters", {})[sv.value_reference] = sv.getter
+            if sv.setter is not None:
+                slave.__dict__.setdefault("_real_setters", {})[sv.value_reference] = sv.setter
+
+
+class FastRealAccess:
+    """Fmi2Slave mixin: fmi2GetReal / fmi2SetReal through the getters and setters that
+    register_variables filed by value reference, without pythonfmu's per-variable dict walk and
+    isinstance check (its loops were the largest part of the FMI layer's cost in a profile)."""
+
+    def get_real(self, vrs):
+        g = self._real_getters
+        try:
+            return [float(g[vr]()) for vr in vrs]
+        except KeyError as e:
+            raise TypeError(f"Variable with valueReference={e.args[0]} is not of type Real!") from None
+
+    def set_real(self, vrs, values):
+        s = self._real_setters
+        for vr, value in zip(vrs, values):
+            try:
+                setter = s[vr]
+            except KeyError:
+                raise TypeError(f"Variable with valueReference={vr} is not a settable Real!") from None
+            setter(value)
 
 
 # Factories instead of lambdas in the loop: each closure must capture its own var.

@@ -105,7 +105,7 @@ def run(components: Sequence[Component], connections: Sequence[Connection], *, t
     """Co-simulate `components` (stepped in the given order) and return the structured result.
 
     external(t) returns values for inputs not driven by a connection (e.g. a reference), by
-    'component.variable'. record defaults to every output of every component. Raises
+    'component.variable', with the same keys at every t. record defaults to every output of every component. Raises
     SimulationError (with the partial result) when an FMU fails or a limit is crossed."""
     if coupling not in COUPLINGS:
         raise ValueError(f"coupling = {coupling!r} is not one of {COUPLINGS}")
@@ -148,16 +148,25 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
         dc, dv = _split(conn.dst)
         wiring[dc][0].append(dv)
         wiring[dc][1].append(conn.src)
-    plans = []
+    # external inputs (same keys at every t) go into the same fmi2SetReal call as the connections
+    ext_keys = {name: [] for name in order}
+    for key in (external(t0) if external is not None else ()):
+        comp, var = _split(key)
+        if comp not in insts:
+            raise KeyError(f"external input {key!r}: no component {comp!r}")
+        ext_keys[comp].append(key)
+    plans = []  # (component, vrs of connection dsts then external dsts, n connections, reads, ext keys)
     for name in order:
         dst, src = wiring[name]
-        if not dst:
+        keys = ext_keys[name]
+        if not dst and not keys:
             continue
         by_src: dict[str, list[int]] = {}
         for i, s in enumerate(src):
             by_src.setdefault(_split(s)[0], []).append(i)
         reads = [(sc, insts[sc].vr_array([_split(src[i])[1] for i in idx]), idx) for sc, idx in by_src.items()]
-        plans.append((name, insts[name].vr_array(dst), len(dst), reads))
+        vrs = insts[name].vr_array(dst + [_split(k)[1] for k in keys])
+        plans.append((name, vrs, len(dst), reads, keys))
 
     if record is None:
         record = [f"{c}.{v.name}" for c in order for v in insts[c].model_description.modelVariables
@@ -178,7 +187,6 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
     data = np.full((n_steps + 1, len(columns)), np.nan)
     times = t0 + h * np.arange(n_steps + 1)
 
-    ext_plan = None
     lim_idx = [(columns.index(l.name), l) for l in limits if l.name in columns]
 
     def result(rows: int) -> np.ndarray:
@@ -197,25 +205,15 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
     try:
         for k in range(n_steps + 1):
             t = t0 + k * h
-            if external is not None:
-                ext = external(t)
-                if ext_plan is None:
-                    ext_plan = {}
-                    for name in ext:
-                        comp, var = _split(name)
-                        ext_plan.setdefault(comp, ([], []))
-                        ext_plan[comp][0].append(var)
-                        ext_plan[comp][1].append(name)
-                    ext_plan = {c: (insts[c].vr_array(v), keys) for c, (v, keys) in ext_plan.items()}
-                for comp, (vrs, keys) in ext_plan.items():
-                    insts[comp].set_vrs(vrs, [ext[key] for key in keys])
+            ext = external(t) if external is not None else {}
             if coupling == "jacobi":
-                staged = [(name, vrs, n, _gather(insts, reads, n)) for name, vrs, n, reads in plans]
-                for name, vrs, n, vals in staged:
+                staged = [(name, vrs, _gather(insts, reads, n) + [ext[key] for key in keys])
+                          for name, vrs, n, reads, keys in plans]
+                for name, vrs, vals in staged:
                     insts[name].set_vrs(vrs, vals)
             else:
-                for name, vrs, n, reads in plans:
-                    insts[name].set_vrs(vrs, _gather(insts, reads, n))
+                for name, vrs, n, reads, keys in plans:
+                    insts[name].set_vrs(vrs, _gather(insts, reads, n) + [ext[key] for key in keys])
             row = data[k]
             for reader, off in readers:
                 reader.read(row, off)

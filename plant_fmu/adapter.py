@@ -13,7 +13,7 @@ from pythonfmu import Fmi2Slave
 
 from fmu_common.errors import check_finite_inputs, guarded
 from fmu_common.tables import collect, parameter_vars
-from fmu_common.variables import Var, register_variables
+from fmu_common.variables import FastRealAccess, Var, register_variables
 
 from .dynamics import Plant
 from .parameters import CHANNELS, PlantParameters
@@ -75,7 +75,7 @@ OUTPUTS = (
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
 
-class QuadrotorPlantAdapter(Fmi2Slave):
+class QuadrotorPlantAdapter(FastRealAccess, Fmi2Slave):
     """Quadrotor with actuator faults (loss of effectiveness, bias) and disturbances, eqs. (1)-(3)."""
 
     description = "Quadrotor UAV with actuator faults and disturbances, eqs. (1)-(3) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"

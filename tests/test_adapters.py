@@ -126,3 +126,17 @@ def test_controller_internal_reference_ignores_reference_inputs():
     _set(c, "x_d", 123.0)
     assert _get(c, "v1_5") == base
     assert base == pytest.approx(1.0 - 0.0)  # x(0) = 1, x_d(0) = sin(0)
+
+
+def test_fast_real_access_matches_pythonfmu_and_rejects_other_types():
+    """FastRealAccess returns what pythonfmu's own get_real would, and refuses a non-Real vr."""
+    from pythonfmu import Fmi2Slave
+
+    c = _controller()
+    reals = [v.value_reference for v in c.vars.values() if type(v).__name__ == "Real"]
+    assert c.get_real(reals) == Fmi2Slave.get_real(c, reals)
+    boolean = next(v.value_reference for v in c.vars.values() if v.name == "event_1")
+    with pytest.raises(TypeError, match=f"valueReference={boolean}"):
+        c.get_real([boolean])
+    c.set_real([c.vars[reals[0]].value_reference], [0.5])
+    assert c.get_real([reals[0]]) == [0.5]
