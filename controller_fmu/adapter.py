@@ -60,7 +60,7 @@ PARAMETER_DOCS = {
     "L1_d": ("1", "gain L1 of the phi_d/theta_d differentiator"),
     "L2_d": ("1", "gain L2 of the phi_d/theta_d differentiator"),
     "attitude_reference": (None, "phi_d, theta_d, tau_T from 'transmitted' u_a or 'intermediate' beta"),
-    "thrust_floor": ("1", "u_4 + m g is kept >= thrust_floor*m*g in the conversion to tau_T"),
+    "thrust_floor": ("1", "if > 0, u_4 + m g is kept >= thrust_floor*m*g in the conversion (0: the paper's formula)"),
     "tilt_max": ("rad", "bound on phi_d and theta_d"),
     "scheme": (None, "'FTCFB' (paper), 'CFB' or 'DSC' baseline"),
     "trigger": (None, "'event' (relative threshold, eq. 16) or 'time' (transmit every step)"),

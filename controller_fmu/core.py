@@ -116,8 +116,14 @@ class Controller:
     def attitude_reference(self, u_pos, psi):
         """End of Sect. 3.2: (tau_T, phi_d, theta_d) from the position inputs (u4, u5, u6)."""
         P = self.p
+        if not (math.isfinite(psi) and all(math.isfinite(u) for u in u_pos)):
+            return math.nan, math.nan, math.nan  # a diverged loop gives nan; raising would reach pythonfmu
         mg = P.m * P.g
-        U4 = max(u_pos[0] + mg, P.thrust_floor * mg)  # thrust positivity
+        U4 = u_pos[0] + mg
+        if P.thrust_floor > 0.0:  # thrust positivity (0: the paper's formula as printed)
+            U4 = max(U4, P.thrust_floor * mg)
+        elif U4 == 0.0:
+            U4 = 1e-12  # atan(y/U4) -> +-pi/2, then bounded by tilt_max
         u5, u6 = u_pos[1], u_pos[2]
         tau_T = math.sqrt(U4 * U4 + u5 * u5 + u6 * u6)
         sp, cp = math.sin(psi), math.cos(psi)

@@ -74,7 +74,10 @@ class ControllerParameters:
     # get) or from the intermediate law beta (paper: from u^f, which no controller can measure)
     attitude_reference: str = "transmitted"
     # --- practical limits (not in the paper) ---
-    # thrust positivity: u4 + m g is kept >= this fraction of m g before the conversion
+    # thrust positivity: u4 + m g is kept >= thrust_floor * m g before the conversion; 0 is the
+    # paper's formula as printed. With 0, the time-triggered FTCFB run tilts past 90 deg in the
+    # first 0.2 s; with 0.1 it does not, but then CFB and DSC diverge at every step tried, so the
+    # scheme comparison (Fig. 8) runs with 0 (docs/DEPARTURES.md)
     thrust_floor: float = 0.1  # 1
     tilt_max: float = math.radians(60.0)  # rad, bound on phi_d and theta_d
     # --- variant and transmission ---
@@ -136,7 +139,7 @@ def validate(c: ControllerParameters) -> None:
         _check(name, v, math.isfinite(v) and v > 0, "(0, inf)")
     _check("g", c.g, math.isfinite(c.g) and c.g >= 0, "[0, inf)")
     _check("fuzzy_centers", c.fuzzy_centers, len(c.fuzzy_centers) >= 1, "at least one centre")
-    _check("thrust_floor", c.thrust_floor, 0 < c.thrust_floor <= 1, "(0, 1]")
+    _check("thrust_floor", c.thrust_floor, 0 <= c.thrust_floor <= 1, "[0, 1]")
     _check("tilt_max", c.tilt_max, 0 < c.tilt_max < math.pi / 2, "(0, pi/2)")
     _check("scheme", c.scheme, c.scheme in SCHEMES, str(SCHEMES))
     _check("trigger", c.trigger, c.trigger in TRIGGER_MODES, str(TRIGGER_MODES))

@@ -27,15 +27,16 @@ from plant_fmu.parameters import PlantParameters
 H = 1e-3  # s, communication step of the closed-loop tests
 
 
-def closed_loop(cp: ControllerParameters, t_end: float, pp: PlantParameters | None = None, record=None):
+def closed_loop(cp: ControllerParameters, t_end: float, pp: PlantParameters | None = None, record=None, h=None):
     """Sample-and-hold loop Controller <-> Plant(form="channel") on paper_reference.
 
     record(k, out, u_a_before, transmissions_before, controller) is called after each commit."""
+    H_ = H if h is None else h
     ctrl = Controller(cp)
     plant = Plant(pp or PlantParameters(form="channel"))
     v1 = []
-    for k in range(int(round(t_end / H))):
-        t = k * H
+    for k in range(int(round(t_end / H_))):
+        t = k * H_
         ref, ref_dot = paper_reference(t)
         x = plant.x
         out = ctrl.evaluate(t, x[:6], x[6:], ref, ref_dot)
@@ -43,8 +44,8 @@ def closed_loop(cp: ControllerParameters, t_end: float, pp: PlantParameters | No
         ctrl.commit(out)
         if record is not None:
             record(k, out, u_before, n_before, ctrl)
-        ctrl.advance(t, H, out)
-        plant.step(t, H, out.tau_T, out.u_a[:3], out.u_a[3:])
+        ctrl.advance(t, H_, out)
+        plant.step(t, H_, out.tau_T, out.u_a[:3], out.u_a[3:])
         v1.append(out.v1)
     return ctrl, plant, np.array(v1)
 
@@ -299,17 +300,26 @@ def test_baselines_finite_and_distinct(scheme_runs, scheme):
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="known: with the Sect. 5 initial state the first transmission tilts "
-                          "phi_d/theta_d to +-tilt_max, and the linear (CFB) / first-order (DSC) "
-                          "filters turn that step into alpha1c_dot ~ 1e4 rad/s; attitude goes "
-                          "non-finite within 12 ms (CFB) and 15 ms (DSC) at h = 1 ms (FTCFB's atan filter survives)")
+                   reason="known (docs/DEPARTURES.md): at h = 1 ms the baselines' linear (CFB) and "
+                          "first-order (DSC) filters pass the fast start-up variation of alpha1 straight "
+                          "into alpha1c_dot and the attitude loop diverges within 0.1 s; FTCFB's atan "
+                          "filter bounds it. At h = 0.5 ms with thrust_floor = 0 all three run (next test)")
 @pytest.mark.parametrize("scheme", ["CFB", "DSC"])
 def test_baselines_finite_in_paper_scenario(scheme):
-    """CFB and DSC in the paper's Sect. 5 scenario (eta0 = [0, 0, pi/4, 1, 1, 0]), 1 s: finite."""
+    """CFB and DSC in the paper's Sect. 5 scenario (eta0 = [0, 0, pi/4, 1, 1, 0]), 1 s at 1 ms: finite."""
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
         _, _, v1 = closed_loop(ControllerParameters(scheme=scheme), 1.0)
     assert np.all(np.isfinite(v1))
+
+
+@pytest.mark.parametrize("scheme", ["CFB", "DSC"])
+def test_baselines_run_the_paper_scenario_at_half_a_millisecond(scheme):
+    """The same 1 s at h = 0.5 ms with the paper's conversion (thrust_floor = 0), the setting of
+    the scheme comparison: bounded, and the position errors shrink from their 1 m start."""
+    _, _, v1 = closed_loop(ControllerParameters(scheme=scheme, thrust_floor=0.0), 1.0, h=0.0005)
+    assert np.all(np.isfinite(v1))
+    assert np.abs(v1[-1, 3:]).max() < 0.5
 
 
 def test_ftcfb_finite_in_paper_scenario(event_run):
