@@ -1,4 +1,4 @@
-"""`quadfmu` command line: build the FMUs, run the paper's scenario, benchmark the FMI layer.
+"""`quadfmu` command line: build the FMUs, run the paper's scenario, reproduce its study, benchmark.
 
 Each subcommand is a library function (set_defaults(func=...)), in the manner of PythonFMU.
 """
@@ -173,6 +173,47 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_reproduce(args) -> int:
+    """The whole study (schemes x triggers) through the FMUs: figures, Table 2, metrics, REPORT.md."""
+    from .reproduce import COMPARISON, reproduce
+
+    schemes = [s.strip() for item in args.schemes for s in item.split(",") if s.strip()]
+    triggers = [s.strip() for item in args.triggers for s in item.split(",") if s.strip()]
+    out = reproduce(args.output, fmu_dir=args.fmu_dir, t_stop=args.stop_time, h=args.step,
+                    schemes=schemes, triggers=triggers, workers=args.workers, progress=not args.quiet,
+                    comparison=None if args.no_comparison else COMPARISON)
+    print(f"{args.stop_time:g} s at h = {args.step * 1e3:g} ms; transmissions per channel, then the "
+          f"largest |v1| after convergence (rad, m); study wall time {out['wall_time_s']:.1f} s")
+    print(_study_table(out))
+    for k, claim in enumerate(out["claims"], start=1):
+        print(f"claim ({k}): {claim['verdict']}")
+    studies = [out]
+    sub = out.get("comparison")
+    if sub:
+        print(f"\nscheme comparison at h = {COMPARISON['h'] * 1e3:g} ms with {COMPARISON['controller']}:")
+        print(_study_table(sub))
+        print(f"claim (3'): {sub['claims'][2]['verdict']}")
+        studies.append(sub)
+    print(f"report: {out['report']}")
+    # a diverged run is a result; only a case that could not run at all is an error
+    return 1 if any(c["outcome"] == "error" for st in studies for c in st["cases"].values()) else 0
+
+
+def _study_table(out) -> str:
+    from .results import format_table
+
+    rows = []
+    for case in out["cases"].values():
+        m = case["metrics"] or {}
+        rows.append({"case": f"{case['scheme']} {case['trigger']}", "status": case["status"],
+                     "wall": case.get("wall_s"),
+                     **{f"n_{c}": m.get(c, {}).get("transmissions") for c in CHANNELS},
+                     **{f"e_{c}": m.get(c, {}).get("max_abs_after") for c in CHANNELS}})
+    return format_table(rows, [("case", "case"), ("wall", "wall s", "{:.1f}")]
+                        + [(f"n_{c}", f"n {c}") for c in CHANNELS]
+                        + [(f"e_{c}", f"err {c}", "{:.3g}") for c in CHANNELS] + [("status", "status")])
+
+
 def make_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="quadfmu", description=__doc__.splitlines()[0])
     p.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="folder of the built FMUs (default: fmus)")
@@ -197,6 +238,20 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress output")
     s.set_defaults(func=cmd_simulate)
+
+    r = sub.add_parser("reproduce", help="the paper's study: every scheme and trigger, figures, tables, REPORT.md")
+    r.add_argument("--output", "-o", default="reproduction", help="output folder (default: %(default)s)")
+    r.add_argument("--stop-time", type=float, default=STOP_TIME, help="s (default: %(default)s)")
+    r.add_argument("--step", type=float, default=STEP, help="communication step, s (default: %(default)s)")
+    r.add_argument("--workers", type=int, default=2, help="worker processes (default: %(default)s)")
+    r.add_argument("--schemes", nargs="+", default=["FTCFB,CFB,DSC"],
+                   help="schemes, comma- or space-separated (default: FTCFB,CFB,DSC)")
+    r.add_argument("--triggers", nargs="+", default=["event,time"],
+                   help="triggers, comma- or space-separated (default: event,time)")
+    r.add_argument("--no-comparison", action="store_true",
+                   help="skip the scheme comparison at 0.5 ms with the paper's thrust conversion (Fig. 8)")
+    r.add_argument("--quiet", action="store_true", help="no progress output")
+    r.set_defaults(func=cmd_reproduce)
 
     k = sub.add_parser("bench", help="wall time through the FMUs vs the cores in-process")
     k.add_argument("--stop-time", type=float, default=STOP_TIME)

@@ -8,7 +8,7 @@ interactive session or notebook) and works on headless CI. Each plot_* function 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence, Union
+from typing import Mapping, Sequence, Union
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -225,3 +225,112 @@ def save_all(result: np.ndarray, folder: PathLike, *, prefix: str = "", t_settle
         make().savefig(path, dpi=dpi)
         paths.append(path)
     return paths
+
+
+# --------------------------------------------------------------------------- study figures
+
+ATTITUDE = ("phi", "theta", "psi")
+POSITION = ("z", "x", "y")
+
+
+def _stacked_axes(fig: Figure, n: int) -> list:
+    axs = list(fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0])
+    axs[-1].set_xlabel("time t [s]")
+    return axs
+
+
+def plot_channel_controls(result: np.ndarray, *, channels: Sequence[str] = ATTITUDE,
+                          title: str | None = None, fig: Figure | None = None) -> Figure:
+    """Held control u_a_i of the given channels, one panel each (paper's Figs. 4 and 6)."""
+    fig = _figure(fig, size=(10.0, 2.4 * len(channels) + 0.8))
+    t = _field(result, "time")
+    for ax, ch in zip(_stacked_axes(fig, len(channels)), channels):
+        i = CHANNELS.index(ch) + 1
+        ua = _field(result, f"controller.u_a_{i}")
+        if ua is not None:
+            ax.plot(t, ua, color="C0", lw=0.9, drawstyle="steps-post", label=f"$u_{{a,{i}}}$")
+        te = event_times(result, i)
+        n = "" if te is None else f", {te.size} transmissions"
+        ax.set_title(f"{_NAME[ch]} channel {i} ({ch}): event-triggered control{n}", fontsize="medium")
+        ax.set_ylabel(f"$u_{{a,{i}}}$ [{_U_UNIT[ch]}]")
+        _style(ax, legend=False)
+    fig.suptitle(title or "Event-triggered control laws")
+    return fig
+
+
+def plot_inter_event(result: np.ndarray, *, channels: Sequence[str] = ATTITUDE,
+                     title: str | None = None, fig: Figure | None = None) -> Figure:
+    """Inter-event intervals t_k - t_{k-1} as stems at the event instants t_k (Figs. 5 and 7)."""
+    fig = _figure(fig, size=(10.0, 2.4 * len(channels) + 0.8))
+    for ax, ch in zip(_stacked_axes(fig, len(channels)), channels):
+        i = CHANNELS.index(ch) + 1
+        te = event_times(result, i)
+        gaps = np.diff(te) if te is not None else np.empty(0)
+        if gaps.size:
+            ax.vlines(te[1:], 0.0, gaps, color="C0", lw=0.6)
+            ax.plot(te[1:], gaps, ls="none", marker="o", ms=2.0, color="C0")
+            stats = f"{te.size} events, min {gaps.min():.3g} s, mean {gaps.mean():.3g} s"
+        else:
+            ax.text(0.5, 0.5, "fewer than two events", ha="center", va="center", transform=ax.transAxes)
+            stats = "fewer than two events"
+        ax.set_ylim(bottom=0.0)
+        ax.set_title(f"{_NAME[ch]} channel {i} ({ch}): triggering interval ({stats})", fontsize="medium")
+        ax.set_ylabel(r"$t_{k}-t_{k-1}$ [s]")
+        _style(ax, legend=False)
+    fig.suptitle(title or "Inter-event (triggering) intervals")
+    return fig
+
+
+def plot_scheme_errors(results: Mapping[str, np.ndarray], *,
+                       stopped: Mapping[str, float] | None = None,
+                       fig: Figure | None = None) -> Figure:
+    """Tracking errors v1_i of several runs overlaid, per channel (paper's Fig. 8).
+
+    results: {label: result}; stopped: {label: time} of runs that diverged, drawn up to where
+    they stopped and labelled so. The y-range follows the runs that did not stop (a diverging
+    trace would flatten them); when a run stopped in the first tenth of the longest run, an
+    inset per panel shows that early window at its own scale."""
+    fig = _figure(fig)
+    stopped = dict(stopped or {})
+    t_end = max((float(r["time"][-1]) for r in results.values() if len(r)), default=0.0)
+    early = [ts for lab, ts in stopped.items() if lab in results and ts <= 0.1 * t_end]
+    for i, (ch, ax) in enumerate(_six_axes(fig).items(), start=1):
+        lo, hi = np.inf, -np.inf
+        traces = []
+        for k, (label, res) in enumerate(results.items()):
+            t, v1 = _field(res, "time"), _field(res, f"controller.v1_{i}")
+            if t is None or v1 is None or not len(t):
+                continue
+            color = f"C{k}"
+            if label in stopped:
+                text = f"{label} (diverged at t={stopped[label]:.3g} s)"
+                ax.axvline(stopped[label], color=color, ls=":", lw=1.0)
+            else:
+                text = label
+                fin = v1[np.isfinite(v1)]
+                if fin.size:
+                    lo, hi = min(lo, fin.min()), max(hi, fin.max())
+            ax.plot(t, v1, color=color, lw=1.0, label=text)
+            traces.append((t, v1, color))
+        if np.isfinite(lo) and hi > lo:
+            pad = 0.08 * (hi - lo)
+            ax.set_ylim(lo - pad, hi + pad)
+        if early:  # in the half of the panel away from where the errors settle (zero)
+            y0, y1 = ax.get_ylim()
+            upper = not (y1 > y0 and (0.0 - y0) / (y1 - y0) > 0.5)
+            inset = ax.inset_axes([0.58, 0.52 if upper else 0.06, 0.4, 0.42])
+            t_win = 2.0 * max(early) + 1e-9
+            for t, v1, color in traces:
+                win = t <= t_win
+                inset.plot(t[win], v1[win], color=color, lw=0.9)
+            inset.set_xlim(0.0, t_win)
+            inset.tick_params(labelsize=6)
+            inset.grid(True, alpha=0.3)
+            inset.set_title(f"first {t_win * 1e3:.0f} ms", fontsize=6, pad=2)
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_title(f"{_NAME[ch]} error $v_{{1,{i}}}$ ({ch})")
+        ax.set_ylabel(f"$v_{{1,{i}}}$ [{_UNIT[ch]}]")
+        _style(ax, legend=False)
+    _figure_legend(fig, ncol=max(1, len(results)))
+    fig.suptitle("Tracking errors under different control schemes")
+    return fig

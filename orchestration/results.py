@@ -238,3 +238,107 @@ def _per_channel(x) -> list:
     if len(x) != 6:
         raise ValueError(f"expected 6 per-channel values, got {len(x)}")
     return [None if v is None else int(v) for v in x]
+
+
+# --------------------------------------------------------------------------- study metrics
+
+def channel_bands(*, angle_band: float = 0.05, position_band: float = 0.1) -> dict[str, float]:
+    """Tolerance band per channel: angle_band [rad] for phi/theta/psi, position_band [m] for z/x/y."""
+    return {ch: (angle_band if i < 3 else position_band) for i, ch in enumerate(CHANNELS)}
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, band: float) -> float | None:
+    """First instant after which |error| stays <= band up to the last sample (None: it never does).
+
+    A NaN sample counts as outside the band; an error inside the band from the first sample
+    settles at t[0]."""
+    t = np.asarray(t, dtype=float)
+    out = ~(np.abs(np.asarray(error, dtype=float)) <= band)
+    if t.size == 0 or out[-1]:
+        return None
+    idx = np.flatnonzero(out)
+    return float(t[0] if idx.size == 0 else t[idx[-1] + 1])
+
+
+def control_effort(t: np.ndarray, u: np.ndarray, *, h: float | None = None) -> tuple[float, float]:
+    """(integral of u^2 dt, integral of |u| dt) of a held (zero-order-hold) control signal.
+
+    Sample k holds u_k over [t_k, t_k+1); the last sample is held for h (default: the median
+    step), which makes the integrals exact over [t_0, t_end + h) for a held signal."""
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    if t.size == 0:
+        return 0.0, 0.0
+    steps = np.diff(t)
+    last = h if h is not None else (float(np.median(steps)) if steps.size else 0.0)
+    dt = np.append(steps, last)
+    return float(np.sum(u ** 2 * dt)), float(np.sum(np.abs(u) * dt))
+
+
+def study_metrics(result: np.ndarray, *, t_settle: float, bands: Mapping[str, float],
+                  h: float | None = None) -> dict[str, dict[str, Any]]:
+    """channel_metrics plus settling time into `bands` and control effort of u_a, per channel.
+
+    Added keys: band, settling_time (settling_time above; None when it never settles),
+    effort_u2 and effort_abs (control_effort of controller.u_a_i; None if not recorded)."""
+    out = channel_metrics(result, t_settle=t_settle)
+    t = np.asarray(result["time"], dtype=float)
+    names = result.dtype.names
+    for i, ch in enumerate(CHANNELS, start=1):
+        m = out[ch]
+        m["band"] = float(bands[ch])
+        m["settling_time"] = settling_time(t, result[f"controller.v1_{i}"], bands[ch])
+        ua = f"controller.u_a_{i}"
+        e2, e1 = control_effort(t, result[ua], h=h) if ua in names else (None, None)
+        m["effort_u2"], m["effort_abs"] = _opt(e2), _opt(e1)
+    return out
+
+
+# --------------------------------------------------------------------------- row tables (md, csv)
+
+def _cell(v: Any, fmt: str, missing: str) -> str:
+    if v is None:
+        return missing
+    if isinstance(v, (bool, np.bool_)):
+        return str(bool(v))
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return fmt.format(float(v)) if math.isfinite(v) else missing
+    return str(v)
+
+
+def markdown_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[Column], *,
+                   float_format: str = "{:.4g}", missing: str = "n/a") -> str:
+    """GitHub-flavoured Markdown table; columns as in format_table (key, header, format)."""
+    specs = []
+    for c in columns:
+        key, head, fmt = (c, c, None) if isinstance(c, str) else (tuple(c) + (None, None))[:3]
+        specs.append((key, str(head), fmt or float_format))
+    out = ["| " + " | ".join(h for _, h, _ in specs) + " |", "|" + "---|" * len(specs)]
+    for r in rows:
+        out.append("| " + " | ".join(_cell(r.get(k), f, missing).replace("|", "\\|")
+                                     for k, _, f in specs) + " |")
+    return "\n".join(out)
+
+
+def write_rows_csv(rows: Sequence[Mapping[str, Any]], path: PathLike,
+                   columns: Sequence[str] | None = None) -> Path:
+    """Rows of dicts as CSV; floats at full precision (repr), None as an empty cell."""
+    path = Path(path)
+    columns = list(columns or (rows[0].keys() if rows else ()))
+
+    def fmt(v):
+        if v is None:
+            return ""
+        if isinstance(v, (float, np.floating)):
+            return repr(float(v))
+        return v
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(columns)
+        for r in rows:
+            w.writerow([fmt(r.get(c)) for c in columns])
+    return path
