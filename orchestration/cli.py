@@ -199,6 +199,27 @@ def cmd_reproduce(args) -> int:
     return 1 if any(c["outcome"] == "error" for st in studies for c in st["cases"].values()) else 0
 
 
+def cmd_campaign(args) -> int:
+    """A fault campaign on dask.distributed; resumes by skipping the cases already finished."""
+    from .campaign import run_campaign
+    from .campaign_report import summarise
+    from .campaign_spec import load_spec
+
+    spec = load_spec(args.spec)
+    out = Path(args.output or Path("campaigns_out") / spec.name)
+    rows = run_campaign(spec, out, fmu_dir=args.fmu_dir, scheduler=args.scheduler, n_workers=args.workers,
+                        quiet=args.quiet, max_cases=args.max_cases)
+    report = summarise(spec, rows, out)
+    counts = ", ".join(f"{k} {v}" for k, v in report["counts"].items() if v)
+    print(f"campaign {spec.name}: {len(rows)} of {len(spec.cases())} cases finished ({counts})")
+    for c in report["stops_coping"]:
+        where = "converges everywhere" if c["first_not_converged"] is None else \
+            f"first {c['axis']} not converging: {c['first_not_converged']} ({c['outcome']})"
+        print(f"  {c['line']}: {where}")
+    print(f"results: {out / 'results.csv'}, summary: {out / 'summary.md'}")
+    return 0
+
+
 def _study_table(out) -> str:
     from .results import format_table
 
@@ -252,6 +273,15 @@ def make_parser() -> argparse.ArgumentParser:
                    help="skip the scheme comparison at 0.5 ms with the paper's thrust conversion (Fig. 8)")
     r.add_argument("--quiet", action="store_true", help="no progress output")
     r.set_defaults(func=cmd_reproduce)
+
+    c = sub.add_parser("campaign", help="a fault campaign (TOML spec) through the FMUs on dask.distributed")
+    c.add_argument("spec", help="campaign spec, e.g. campaigns/rho_severity.toml")
+    c.add_argument("--output", "-o", help="results folder (default: campaigns_out/NAME)")
+    c.add_argument("--scheduler", help="existing dask scheduler, e.g. tcp://HOST:8786 (default: a local cluster)")
+    c.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    c.add_argument("--max-cases", type=int, help="run at most this many new cases (resume later)")
+    c.add_argument("--quiet", action="store_true", help="no progress output")
+    c.set_defaults(func=cmd_campaign)
 
     k = sub.add_parser("bench", help="wall time through the FMUs vs the cores in-process")
     k.add_argument("--stop-time", type=float, default=STOP_TIME)
