@@ -177,7 +177,7 @@ def run_campaign(spec: CampaignSpec, out_dir, *, fmu_dir="fmus", scheduler: Opti
                 cluster = None
             else:
                 cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, host="127.0.0.1", dashboard_address=None)
+                                       processes=True, host="127.0.0.1", dashboard_address=":0")
                 client = Client(cluster)
             ledger = _Ledger(out, len(cases), len(done), quiet)
             try:
