@@ -6,16 +6,24 @@ Sampled-data semantics with direct feedthrough, so a Gauss-Seidel master has no 
 - fmi2DoStep(t_k, h) latches that sample's transmission (the event at t_k) and integrates the
   controller's internal dynamics over [t_k, t_k + h].
 The held values u_a (and tau_T) are therefore the actuator commands for [t_k, t_k + h).
+
+FMU state (fmi2Get/SetFMUstate, fmi2(De)SerializeFMUstate, fmu_common/state.py): the parameters
+the core was built with, its X, u_a, transmission counters and initialized flag, the cached
+output of the current sample, the adapter time and failure flag, plus every parameter and input.
 """
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 from pythonfmu import Fmi2Slave
 
 from fmu_common.errors import check_finite_inputs, guarded
+from fmu_common.state import FmuStateMixin, array_to_plain, dataclass_from_plain, dataclass_to_plain
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import FastRealAccess, Var, register_variables
 
-from .core import Controller
+from .core import N_STATES, ControlOutput, Controller
 from .parameters import ControllerParameters
 from .reference import paper_reference
 
@@ -111,12 +119,13 @@ OUTPUTS = (
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
 
-class EventTriggeredControllerAdapter(FastRealAccess, Fmi2Slave):
+class EventTriggeredControllerAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
     """Adaptive finite-time command-filtered backstepping with fuzzy approximation and
     relative-threshold event-triggered transmission, eqs. (4)-(28)."""
 
     description = "Event-triggered adaptive finite-time fault-tolerant quadrotor controller, eqs. (4)-(28) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"
     VARIABLES = parameter_vars(ControllerParameters(), PARAMETER_DOCS) + EXTRA_PARAMETERS + INPUTS + OUTPUTS
+    STATE_KIND = "quadfmu.EventTriggeredController"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -130,6 +139,30 @@ class EventTriggeredControllerAdapter(FastRealAccess, Fmi2Slave):
 
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._time = start_time
+
+    # FMU state (fmu_common/state.py)
+    def _state_snapshot(self) -> dict:
+        c = self._core
+        return {"params": dataclass_to_plain(c.p), "X": array_to_plain(c.X), "u_a": array_to_plain(c.u_a),
+                "transmissions": array_to_plain(c.transmissions), "initialized": bool(c.initialized),
+                "time": float(self._time), "out": _output_to_plain(self._out),
+                "failure": getattr(self, "_failure", None)}
+
+    def _state_restore(self, s: dict):
+        core = Controller(dataclass_from_plain(ControllerParameters, s["params"]))
+        X, u_a, tx = (_array(s[k]) for k in ("X", "u_a", "transmissions"))
+        if X.shape != (N_STATES,) or u_a.shape != (6,) or tx.shape != (6,):
+            raise ValueError("controller state arrays have the wrong shape")
+        core.X, core.u_a, core.transmissions = X, u_a, tx
+        core.initialized = bool(s["initialized"])
+        out = _output_from_plain(s["out"])
+
+        def install():
+            self._core = core
+            self._time = float(s["time"])
+            self._out = out
+            self._failure = s["failure"]
+        return install
 
     @guarded
     def exit_initialization_mode(self):
@@ -169,6 +202,23 @@ class EventTriggeredControllerAdapter(FastRealAccess, Fmi2Slave):
         self._time = current_time + step_size
         self._out = None
         return True
+
+
+def _array(d: dict) -> np.ndarray:
+    return np.array(d["data"], dtype=np.dtype(d["dtype"])).reshape(d["shape"])
+
+
+def _output_to_plain(out):
+    if out is None:
+        return None
+    return {f.name: (array_to_plain(v) if isinstance(v, np.ndarray) else float(v))
+            for f in dataclasses.fields(out) for v in (getattr(out, f.name),)}
+
+
+def _output_from_plain(d):
+    if d is None:
+        return None
+    return ControlOutput(**{k: (_array(v) if isinstance(v, dict) else float(v)) for k, v in d.items()})
 
 
 def _collect_parameters(slave) -> ControllerParameters:

@@ -153,7 +153,6 @@ class Controller:
         eta_d_dot = np.array([0.0, 0.0, ref_dot[0]])
         _, a_att = self._alpha1(X, ATT, eta, eta_d, eta_d_dot)
         X[_EPS1][ATT] = a_att
-        self.initialized = True
 
     def evaluate(self, t: float, eta, eta_dot, ref, ref_dot) -> ControlOutput:
         """Output at sample t_k. ref = (psi_d, z_d, x_d, y_d), ref_dot their derivatives."""
@@ -161,8 +160,8 @@ class Controller:
         eta_dot = np.asarray(eta_dot, dtype=float)
         ref = np.asarray(ref, dtype=float)
         ref_dot = np.asarray(ref_dot, dtype=float)
-        if not self.initialized:
-            self._initialize(eta, eta_dot, ref, ref_dot)
+        if not self.initialized:  # until the first commit the state follows the sample at t0,
+            self._initialize(eta, eta_dot, ref, ref_dot)  # whatever a master evaluated before
         X = self.X
         first = not self.transmissions.any()
         time_triggered = self.p.trigger == "time"
@@ -200,6 +199,7 @@ class Controller:
         """Latch the transmission at t_k: u_a(t) = beta(t_k) until the next event (16)/(27)."""
         self.u_a = out.u_a.copy()
         self.transmissions += out.events
+        self.initialized = True
 
     # ------------------------------------------------------------------ state update
     def derivative(self, X, out: ControlOutput):

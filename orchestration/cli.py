@@ -283,6 +283,11 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("--quiet", action="store_true", help="no progress output")
     c.set_defaults(func=cmd_campaign)
 
+    from .container import register as register_container
+    from .ssp import register as register_ssp
+    register_ssp(sub)
+    register_container(sub)
+
     k = sub.add_parser("bench", help="wall time through the FMUs vs the cores in-process")
     k.add_argument("--stop-time", type=float, default=STOP_TIME)
     k.add_argument("--step", type=float, default=STEP)

@@ -35,7 +35,7 @@ PathLike = Union[str, Path]
 
 # Bump when the post-processing or the shim changes: it is part of the source
 # hash, so existing FMUs then count as stale.
-BUILD_FORMAT = "fmubuild-1"
+BUILD_FORMAT = "fmubuild-2"
 GENERATION_TOOL = f"PythonFMU {pythonfmu.__version__} + quadfmu orchestration/fmubuild.py ({BUILD_FORMAT})"
 HASH_ARCNAME = "resources/source_hash.txt"
 
@@ -128,13 +128,18 @@ def build_fmu(*, model_name: str, adapter: str, packages: Sequence[PathLike], de
               description: str = "",
               default_experiment: Optional[Tuple[float, float, float]] = None,
               table_getter: Optional[Callable[[type], Iterable]] = None,
-              author: Optional[str] = None, version: Optional[str] = None) -> Path:
+              author: Optional[str] = None, version: Optional[str] = None,
+              can_get_and_set_fmu_state: Optional[bool] = None,
+              can_serialize_fmu_state: Optional[bool] = None) -> Path:
     """Build dest_dir/<model_name>.fmu and return its path.
 
     adapter: "package.module:ClassName", importable from one of `packages`.
     packages: package directories to bundle (each is copied to resources/<name>/).
     default_experiment: (start, stop, step) written to <DefaultExperiment>.
     table_getter: adapter class -> list of Var; default reads `cls.VARIABLES`.
+    can_get_and_set_fmu_state, can_serialize_fmu_state: the FMI capability flags; None (default)
+    takes them from the adapter class attributes of the same name (set by
+    fmu_common.state.FmuStateMixin), False when the class has none. Serializing needs get/set.
     """
     if not model_name.isidentifier():
         raise ValueError(f"model_name {model_name!r} must be a Python identifier "
@@ -170,12 +175,17 @@ def build_fmu(*, model_name: str, adapter: str, packages: Sequence[PathLike], de
         FmuBuilder.build_FMU(script, dest=dest, project_files=[stage / n for n in pkg_names],
                              canHandleVariableCommunicationStepSize=True,
                              canBeInstantiatedOnlyOncePerProcess=False,
-                             canGetAndSetFMUstate=False, canSerializeFMUstate=False,
-                             needsExecutionTool=True)
+                             needsExecutionTool=True)  # state flags: written by _postprocess
         # The shim module FmuBuilder imported holds the privately imported adapter.
         shim = sys.modules[model_name]
         cls = getattr(shim, model_name)
         table = list(table_getter(cls) if table_getter else cls.VARIABLES)
+        if can_get_and_set_fmu_state is None:
+            can_get_and_set_fmu_state = bool(getattr(cls, "can_get_and_set_fmu_state", False))
+        if can_serialize_fmu_state is None:
+            can_serialize_fmu_state = bool(getattr(cls, "can_serialize_fmu_state", False))
+        if can_serialize_fmu_state and not can_get_and_set_fmu_state:
+            raise ValueError("canSerializeFMUstate needs canGetAndSetFMUstate")
     finally:
         sys.modules.pop(model_name, None)
         while str(stage) in sys.path:
@@ -184,7 +194,8 @@ def build_fmu(*, model_name: str, adapter: str, packages: Sequence[PathLike], de
 
     _rewrite_zip(dest, lambda xml: _postprocess(xml, table, description=description,
                                                 default_experiment=default_experiment,
-                                                author=author, version=version),
+                                                author=author, version=version,
+                                                state=(can_get_and_set_fmu_state, can_serialize_fmu_state)),
                  extra={HASH_ARCNAME: source_hash(pkg_dirs) + "\n"})
     return dest
 
@@ -207,7 +218,8 @@ def _rewrite_zip(path: Path, transform: Callable[[bytes], bytes], extra: dict) -
 
 # ----------------------------------------------------------------- modelDescription
 
-def _postprocess(xml: bytes, table, *, description, default_experiment, author, version) -> bytes:
+def _postprocess(xml: bytes, table, *, description, default_experiment, author, version,
+                 state: Tuple[bool, bool] = (False, False)) -> bytes:
     root = ET.fromstring(xml)
     by_name = {v.name: v for v in table}
     scalars = root.find("ModelVariables").findall("ScalarVariable")
@@ -230,11 +242,12 @@ def _postprocess(xml: bytes, table, *, description, default_experiment, author, 
     cs = root.find("CoSimulation")
     # Truthful capability flags: steps of any size are fine (the slave gets
     # step_size each call); two instances per process were verified by tests;
-    # get/set state is not implemented by our adapters.
+    # get/set/serialize state only where the adapter implements it (fmu_common/state.py,
+    # tests/test_fmu_state.py).
     cs.set("canHandleVariableCommunicationStepSize", "true")
     cs.set("canBeInstantiatedOnlyOncePerProcess", "false")
-    cs.set("canGetAndSetFMUstate", "false")
-    cs.set("canSerializeFMUstate", "false")
+    cs.set("canGetAndSetFMUstate", "true" if state[0] else "false")
+    cs.set("canSerializeFMUstate", "true" if state[1] else "false")
     cs.set("needsExecutionTool", "true")  # a Python interpreter (the host's)
 
     # Schema order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories,

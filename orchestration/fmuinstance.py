@@ -120,6 +120,22 @@ class FmuError(RuntimeError):
         return f"{head}: the FMU logged nothing"
 
 
+class FmuState:
+    """An FMU state (fmi2FMUstate) of one FmuInstance; free it with FmuInstance.free_state
+    (or leave it: FmuInstance.close frees the states still alive)."""
+
+    __slots__ = ("owner", "handle", "time")
+
+    def __init__(self, owner: "FmuInstance", handle, time: Optional[float]):
+        self.owner = owner
+        self.handle = handle  # fmpy.fmi2.fmi2FMUstate (c_void_p); None once freed
+        self.time = time  # the instance's communication time when the state was taken
+
+    @property
+    def freed(self) -> bool:
+        return self.handle is None
+
+
 class FmuInstance:
     """One co-simulation instance of an FMU file, addressed by variable names."""
 
@@ -142,6 +158,7 @@ class FmuInstance:
         self._fatal = False
         self._closed = False
         self._vr_cache: dict[tuple, object] = {}
+        self._states: list["FmuState"] = []  # live FMU states, freed before the instance
         self._out_cache: dict[int, object] = {}
         # Raw ctypes entry points for the fast path (no fmpy per-call wrapper).
         self._raw_get_real = self._fmu._functions["fmi2GetReal"]
@@ -272,6 +289,11 @@ class FmuInstance:
                 # corrupts reference counts and crashes the host later. Leak it instead.
                 pass
             elif self._instantiated:
+                for st in list(self._states):  # fmi2FreeFMUstate needs the live instance
+                    try:
+                        self.free_state(st)
+                    except FmuError:
+                        pass
                 self._fmu.freeInstance()
             else:
                 self._fmu.freeLibrary()
@@ -359,3 +381,65 @@ class FmuInstance:
                   "String": self._fmu.getString}[v.type]
         return self._call(f"fmi2Get{'Integer' if v.type == 'Enumeration' else v.type}",
                           getter, [v.valueReference])[0]
+
+    # ------------------------------------------------------------------ FMU state
+
+    @property
+    def can_get_and_set_state(self) -> bool:
+        return bool(self.model_description.coSimulation.canGetAndSetFMUstate)
+
+    @property
+    def can_serialize_state(self) -> bool:
+        return bool(self.model_description.coSimulation.canSerializeFMUstate)
+
+    def _need(self, flag: bool, what: str) -> None:
+        if not flag:
+            raise FmuError(self.instance_name, what, self.time,
+                           [f"the modelDescription of {self.path.name} does not declare "
+                            f"{'canSerializeFMUstate' if 'erialize' in what else 'canGetAndSetFMUstate'}"])
+
+    def _own(self, state: "FmuState", what: str) -> None:
+        if not isinstance(state, FmuState) or state.owner is not self:
+            raise ValueError(f"{what}: the state does not belong to FMU instance {self.instance_name!r}")
+        if state.freed:
+            raise ValueError(f"{what}: the state was already freed")
+
+    def get_state(self) -> FmuState:
+        """fmi2GetFMUstate: a snapshot of the whole internal state (and the communication time)."""
+        self._need(self.can_get_and_set_state, "fmi2GetFMUstate")
+        handle = self._call("fmi2GetFMUstate", self._fmu.getFMUstate)
+        st = FmuState(self, handle, self.time)
+        self._states.append(st)
+        return st
+
+    def set_state(self, state: FmuState) -> None:
+        """fmi2SetFMUstate: go back to `state` (which stays valid and may be set again)."""
+        self._need(self.can_get_and_set_state, "fmi2SetFMUstate")
+        self._own(state, "fmi2SetFMUstate")
+        self._call("fmi2SetFMUstate", self._fmu.setFMUstate, state.handle)
+        if state.time is not None:
+            self.time = state.time
+
+    def free_state(self, state: FmuState) -> None:
+        """fmi2FreeFMUstate."""
+        self._own(state, "fmi2FreeFMUstate")
+        handle, state.handle = state.handle, None
+        if state in self._states:
+            self._states.remove(state)
+        self._call("fmi2FreeFMUstate", self._fmu.freeFMUstate, handle)
+
+    def serialize_state(self, state: FmuState) -> bytes:
+        """fmi2SerializedFMUstateSize + fmi2SerializeFMUstate: the state as bytes."""
+        self._need(self.can_serialize_state, "fmi2SerializeFMUstate")
+        self._own(state, "fmi2SerializeFMUstate")
+        return bytes(self._call("fmi2SerializeFMUstate", self._fmu.serializeFMUstate, state.handle))
+
+    def deserialize_state(self, data: bytes, time: Optional[float] = None) -> FmuState:
+        """fmi2DeSerializeFMUstate: a state from serialize_state bytes (of this or another
+        instance of the same FMU); pass it to set_state. `time` is what set_state will set
+        self.time to (a serialized state does not carry the master's clock)."""
+        self._need(self.can_serialize_state, "fmi2DeSerializeFMUstate")
+        handle = self._call("fmi2DeSerializeFMUstate", self._fmu.deSerializeFMUstate, bytes(data))
+        st = FmuState(self, handle, time)
+        self._states.append(st)
+        return st

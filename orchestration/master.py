@@ -127,7 +127,17 @@ def run(components: Sequence[Component], connections: Sequence[Connection], *, t
             inst.enter_init()
             if c.parameters:
                 inst.set_parameters(c.parameters)
-            inst.exit_init()
+            if coupling != "jacobi":
+                inst.exit_init()
+        if coupling == "jacobi":
+            # Jacobi takes every input from outputs read before any input is set, and at t0
+            # there is no earlier step: without this, the first outputs of a direct-feedthrough
+            # component are computed from its inputs' start values (the controller then
+            # starts its filters from a vehicle at the origin). So, as libcosim does, propagate
+            # the initial values in initialization mode (one Jacobi sweep per component).
+            _propagate_initial_values(insts, connections, external, t0, sweeps=len(components))
+            for c in components:
+                insts[c.name].exit_init()
         return _loop(components, insts, connections, t0, h, n_steps, record, external, limits, coupling, progress)
     finally:
         for inst in insts.values():
@@ -232,6 +242,26 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
     except FmuError as e:
         raise fail(f"{e}", t0 + k * h, rows) from None
     return result(n_steps + 1)
+
+
+def _propagate_initial_values(insts, connections, external, t0, sweeps):
+    """Jacobi sweeps of the connections (and external(t0)) in initialization mode."""
+    by_dst: dict[str, tuple[list[str], list[tuple[str, str]]]] = {}
+    for conn in connections:
+        dc, dv = _split(conn.dst)
+        by_dst.setdefault(dc, ([], []))[0].append(dv)
+        by_dst[dc][1].append(_split(conn.src))
+    ext = dict(external(t0)) if external is not None else {}
+    for _ in range(sweeps):
+        staged = []
+        for dc, (dvs, srcs) in by_dst.items():
+            vals = [insts[sc].get([sv])[0] for sc, sv in srcs]
+            staged.append((dc, dvs, vals))
+        for dc, dvs, vals in staged:
+            insts[dc].set(dvs, vals)
+        for key, value in ext.items():
+            comp, var = _split(key)
+            insts[comp].set([var], [value])
 
 
 def _gather(insts, reads, n):

@@ -4,6 +4,10 @@ Thin by design: parameters are collected into PlantParameters (which validates t
 master leaves initialization mode, and do_step calls Plant.step once. The faulted inputs u_f and
 bias values b are outputs with direct feedthrough: they are computed from the current inputs
 when read.
+
+FMU state (fmi2Get/SetFMUstate, fmi2(De)SerializeFMUstate, fmu_common/state.py): the parameters
+the plant was built with, x, t, the u_f/b caches and their staleness, the start time and the
+failure flag, plus every parameter and input value.
 """
 from __future__ import annotations
 
@@ -12,6 +16,7 @@ import math
 from pythonfmu import Fmi2Slave
 
 from fmu_common.errors import check_finite_inputs, guarded
+from fmu_common.state import FmuStateMixin, dataclass_from_plain, dataclass_to_plain
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import FastRealAccess, Var, register_variables
 
@@ -75,11 +80,12 @@ OUTPUTS = (
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
 
-class QuadrotorPlantAdapter(FastRealAccess, Fmi2Slave):
+class QuadrotorPlantAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
     """Quadrotor with actuator faults (loss of effectiveness, bias) and disturbances, eqs. (1)-(3)."""
 
     description = "Quadrotor UAV with actuator faults and disturbances, eqs. (1)-(3) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"
     VARIABLES = parameter_vars(PlantParameters(), PARAMETER_DOCS) + INPUTS + OUTPUTS
+    STATE_KIND = "quadfmu.QuadrotorPlant"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -112,6 +118,35 @@ class QuadrotorPlantAdapter(FastRealAccess, Fmi2Slave):
 
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._start_time = start_time
+
+    # FMU state (fmu_common/state.py); the published state outputs are restored from x
+    def _state_snapshot(self) -> dict:
+        pl = self._plant
+        return {"params": dataclass_to_plain(pl.p), "x": list(pl.x), "t": pl.t,
+                "u_f": list(pl.u_f), "b": list(pl.b), "stale": self._stale,
+                "start_time": getattr(self, "_start_time", None),
+                "failure": getattr(self, "_failure", None)}
+
+    def _state_restore(self, s: dict):
+        plant = Plant(dataclass_from_plain(PlantParameters, s["params"]))
+        n = len(STATE_NAMES)
+        if len(s["x"]) != n or len(s["u_f"]) != len(CHANNELS) or len(s["b"]) != len(CHANNELS):
+            raise ValueError("plant state vectors have the wrong length")
+        plant.x = [float(v) for v in s["x"]]
+        plant.t = float(s["t"])
+        plant.u_f = [float(v) for v in s["u_f"]]
+        plant.b = [float(v) for v in s["b"]]
+
+        def install():
+            self._plant = plant
+            self._stale = bool(s["stale"])
+            if s["start_time"] is None:
+                self.__dict__.pop("_start_time", None)
+            else:
+                self._start_time = float(s["start_time"])
+            self._failure = s["failure"]
+            self._publish_state()
+        return install
 
     @guarded
     def exit_initialization_mode(self):

@@ -399,3 +399,17 @@ def test_replace_flat_validates():
     """The rebuilt dataclass is validated: an out-of-range value is a ValueError."""
     with pytest.raises(ValueError, match="rho_1"):
         replace_flat(PlantParameters(), {"rho_1": 1.5})
+
+
+def test_initial_state_follows_the_last_sample_before_the_first_commit():
+    """A master may read the outputs at t0 before it has set the real inputs (e.g. from start
+    values): the filters start from the sample that is actually committed, not the first one read."""
+    ref, ref_dot = paper_reference(0.0)
+    eta, eta_dot = [0, 0, math.pi / 4, 1, 1, 0], [0.0] * 6
+    fresh = Controller(ControllerParameters())
+    expected = fresh.evaluate(0.0, eta, eta_dot, ref, ref_dot)
+    c = Controller(ControllerParameters())
+    c.evaluate(0.0, [0.0] * 6, [0.0] * 6, ref, ref_dot)  # start values: a vehicle at the origin
+    got = c.evaluate(0.0, eta, eta_dot, ref, ref_dot)
+    np.testing.assert_array_equal(got.u_a, expected.u_a)
+    np.testing.assert_array_equal(c.X, fresh.X)

@@ -1,0 +1,250 @@
+"""FMU state: fmi2GetFMUstate / SetFMUstate / (De)SerializeFMUstate of both FMUs, in the closed loop.
+
+The loop is the scenario's (orchestration.scenario.CONNECTIONS, Gauss-Seidel, controller first,
+external Sect. 5 reference), driven by hand through FmuInstance so that the states can be taken
+in the middle of a communication point: after the inputs of t_k were set and the outputs read
+(so the controller's cached output and the plant's u_f cache are part of what must round-trip).
+"""
+from __future__ import annotations
+
+import struct
+
+import pytest
+from fmpy import read_model_description
+
+from orchestration.build import CONTROLLER, PLANT, fmu_path
+from orchestration.fmuinstance import FmuError, FmuInstance
+from orchestration.scenario import CONNECTIONS, Scenario, reference_inputs
+
+pytestmark = pytest.mark.fmu
+H = 0.001
+N_BEFORE = 250  # steps before the snapshot (events have happened, the filters are moving)
+K = 200  # steps replayed after it
+# an early bias fault on two channels, so the fault signals are live in the replayed window
+PLANT_PARAMS = {**Scenario().plant_parameters(), "b_onset_1": 0.1, "b_onset_4": 0.2}
+CONTROLLER_PARAMS = {"mu_1": 0.4}
+
+
+class Loop:
+    """controller -> plant Gauss-Seidel loop of the scenario, step by step."""
+
+    def __init__(self, fmu_dir, tag: str, *, initialize: bool = True):
+        self.c = FmuInstance(fmu_path(CONTROLLER, fmu_dir), f"controller_{tag}")
+        self.p = FmuInstance(fmu_path(PLANT, fmu_dir), f"plant_{tag}")
+        self.k = 0
+        for inst, params in ((self.c, CONTROLLER_PARAMS), (self.p, PLANT_PARAMS)):
+            inst.instantiate()
+            inst.setup(0.0, 10.0)
+            inst.enter_init()
+            if initialize:  # otherwise the instance keeps its defaults (e.g. form = rigid_body)
+                inst.set_parameters(params)
+            inst.exit_init()
+        self.wires = {"controller": ([], []), "plant": ([], [])}
+        for conn in CONNECTIONS:
+            src, dst = conn.src.split(".", 1), conn.dst.split(".", 1)
+            self.wires[dst[0]][0].append(dst[1])
+            self.wires[dst[0]][1].append(src[1])
+        ref_keys = [k.split(".", 1)[1] for k in reference_inputs(0.0)]
+        self.ref_keys = ref_keys
+        self.outputs = {
+            name: [(v.name, v.type) for v in inst.model_description.modelVariables if v.causality == "output"]
+            for name, inst in (("controller", self.c), ("plant", self.p))}
+
+    def inst(self, name):
+        return self.c if name == "controller" else self.p
+
+    def communicate(self):
+        """Set the inputs at t_k (controller first, then plant from the controller's outputs)."""
+        t = self.k * H
+        ref = reference_inputs(t)
+        dst, src = self.wires["controller"]
+        self.c.set(dst + self.ref_keys, self.p.get(src) + [ref[f"controller.{n}"] for n in self.ref_keys])
+        dst, src = self.wires["plant"]
+        self.p.set(dst, self.c.get(src))
+
+    def read(self) -> bytes:
+        """Every output of both FMUs at t_k, packed (bitwise comparison)."""
+        parts = []
+        for name, outs in self.outputs.items():
+            inst = self.inst(name)
+            reals = [n for n, t in outs if t == "Real"]
+            parts.append(struct.pack(f"{len(reals)}d", *inst.get(reals)))
+            for n, t in outs:
+                if t != "Real":
+                    parts.append(struct.pack("q", int(inst.get_value(n))))
+        return b"".join(parts)
+
+    def step(self, n: int) -> list[bytes]:
+        rows = []
+        for _ in range(n):
+            t = self.k * H
+            self.c.do_step(t, H)
+            self.p.do_step(t, H)
+            self.k += 1
+            self.communicate()
+            rows.append(self.read())
+        return rows
+
+    def close(self):
+        self.c.close()
+        self.p.close()
+
+
+@pytest.fixture
+def loop(fmu_dir):
+    lp = Loop(fmu_dir, "a")
+    lp.communicate()
+    lp.read()
+    lp.step(N_BEFORE)
+    yield lp
+    lp.close()
+
+
+@pytest.mark.parametrize("spec", [PLANT, CONTROLLER], ids=lambda s: s.model_name)
+def test_capability_flags_declared(fmu_dir, spec):
+    cs = read_model_description(str(fmu_path(spec, fmu_dir))).coSimulation
+    assert cs.canGetAndSetFMUstate is True
+    assert cs.canSerializeFMUstate is True
+
+
+def test_get_set_state_replays_bitwise(loop):
+    states = (loop.c.get_state(), loop.p.get_state())
+    k0, at_snapshot = loop.k, loop.read()
+    first = loop.step(K)
+    assert first[-1] != at_snapshot  # the loop moved
+    for _ in range(2):  # a state stays valid after it was set
+        loop.c.set_state(states[0])
+        loop.p.set_state(states[1])
+        loop.k = k0
+        assert loop.read() == at_snapshot  # outputs of t_k before any new input
+        assert loop.step(K) == first
+    for st in states:
+        st.owner.free_state(st)
+    assert loop.c._states == [] and loop.p._states == []
+
+
+def test_serialized_state_restores_in_fresh_instances(loop, fmu_dir):
+    states = (loop.c.get_state(), loop.p.get_state())
+    blobs = (loop.c.serialize_state(states[0]), loop.p.serialize_state(states[1]))
+    assert blobs[0].startswith(b"{") and len(blobs[1]) > 1000
+    # serialization is deterministic (pythonfmu calls it twice: size, then bytes)
+    assert loop.c.serialize_state(states[0]) == blobs[0]
+    k0, at_snapshot = loop.k, loop.read()
+    first = loop.step(K)
+
+    # Same instances, through the bytes
+    restored = (loop.c.deserialize_state(blobs[0]), loop.p.deserialize_state(blobs[1]))
+    loop.c.set_state(restored[0])
+    loop.p.set_state(restored[1])
+    loop.k = k0
+    assert loop.step(K) == first
+
+    # Fresh instances left at their defaults (plant form = rigid_body, mu_1 = 0.5): the state
+    # brings the parameters, the cores and the caches
+    fresh = Loop(fmu_dir, "fresh", initialize=False)
+    try:
+        fresh.c.set_state(fresh.c.deserialize_state(blobs[0]))
+        fresh.p.set_state(fresh.p.deserialize_state(blobs[1]))
+        fresh.k = k0
+        assert fresh.read() == at_snapshot
+        assert fresh.p.get_value("form") == b"channel" and fresh.c.get_value("mu_1") == 0.4
+        assert fresh.step(K) == first
+    finally:
+        fresh.close()
+
+
+def test_foreign_or_corrupt_state_is_refused_without_harm(loop):
+    plant_blob = loop.p.serialize_state(loop.p.get_state())
+    before = loop.read()
+    with pytest.raises(FmuError, match="a state of 'quadfmu.QuadrotorPlant'"):
+        loop.c.set_state(loop.c.deserialize_state(plant_blob))
+    with pytest.raises(FmuError, match="DeSerializeFMUstate: JSONDecodeError"):
+        loop.p.set_state(loop.p.deserialize_state(b"\x00not json"))
+    assert loop.read() == before  # nothing changed
+    loop.step(10)  # and both instances still run
+    with pytest.raises(ValueError, match="does not belong"):
+        loop.c.set_state(loop.p.get_state())
+
+
+# --------------------------------------------------------------------------------------------
+# The closed loop as one container FMU (orchestration/container.py): it runs under plain
+# fmpy.simulate_fmu and reproduces the master's Jacobi loop.
+
+@pytest.fixture(scope="module")
+def container(fmu_dir, tmp_path_factory):
+    pytest.importorskip("fmu_manipulation_toolbox")
+    from orchestration.container import build_closed_loop_fmu
+    return build_closed_loop_fmu(tmp_path_factory.mktemp("container") / "QuadrotorClosedLoop.fmu", fmu_dir=fmu_dir)
+
+
+@pytest.fixture(scope="module")
+def container_run(container):
+    from fmpy import simulate_fmu
+    return simulate_fmu(str(container), stop_time=1.0, output_interval=0.001)
+
+
+def _jacobi_by_hand(fmu_dir, n_steps: int, h: float = H):
+    """The container's schedule, replayed through FmuInstance: plant initialized first, then the
+    controller with x(t0); each step sets every input from the outputs read after the previous
+    step, steps both from t_k = k h, reads every output."""
+    import numpy as np
+
+    from orchestration.scenario import STATES
+    c = FmuInstance(fmu_path(CONTROLLER, fmu_dir), "controller_jacobi")
+    p = FmuInstance(fmu_path(PLANT, fmu_dir), "plant_jacobi")
+    to_c = [(x.src.split(".")[1], x.dst.split(".")[1]) for x in CONNECTIONS if x.dst.startswith("controller.")]
+    to_p = [(x.src.split(".")[1], x.dst.split(".")[1]) for x in CONNECTIONS if x.dst.startswith("plant.")]
+    try:
+        for inst, params in ((p, {"form": "channel"}), (c, {"internal_reference": True})):
+            inst.instantiate()
+            inst.setup(0.0)
+            inst.enter_init()
+            inst.set_parameters(params)
+        p.exit_init()
+        c.set([d for _, d in to_c], p.get([s for s, _ in to_c]))
+        c.exit_init()
+        buf_c, buf_p = p.get([s for s, _ in to_c]), c.get([s for s, _ in to_p])
+        rows = [p.get(list(STATES))]
+        for k in range(n_steps):
+            c.set([d for _, d in to_c], buf_c)
+            p.set([d for _, d in to_p], buf_p)
+            c.do_step(k * h, h)
+            p.do_step(k * h, h)
+            buf_c, buf_p = p.get([s for s, _ in to_c]), c.get([s for s, _ in to_p])
+            rows.append(p.get(list(STATES)))
+        return np.array(rows)
+    finally:
+        c.close()
+        p.close()
+
+
+def test_container_validates_and_declares_its_interface(container):
+    from orchestration.container import CONTROLLER_OUTPUTS
+    from orchestration.fmubuild import validate
+    from orchestration.scenario import STATES
+    assert validate(container) == []
+    md = read_model_description(str(container))
+    outputs = {v.name for v in md.modelVariables if v.causality == "output"}
+    assert outputs == {f"plant.{s}" for s in STATES} | {f"controller.{o}" for o in CONTROLLER_OUTPUTS}
+
+
+def test_container_is_the_jacobi_loop(container_run, fmu_dir):
+    import numpy as np
+
+    from orchestration.scenario import STATES, Scenario, run_closed_loop
+    got = np.array([container_run[f"plant.{s}"] for s in STATES]).T
+    assert len(got) == 1001 and container_run["time"][-1] == pytest.approx(1.0)
+    # bitwise: the same FMU calls in the same order with the same doubles
+    assert np.array_equal(got, _jacobi_by_hand(fmu_dir, 1000))
+
+    def master(coupling):
+        res = run_closed_loop(Scenario(t_stop=1.0, controller={"internal_reference": True}, coupling=coupling),
+                              fmu_dir=fmu_dir, build_missing=False)
+        return np.array([res[f"plant.{s}"] for s in STATES]).T
+
+    # The master's Jacobi records the controller after setting its inputs, and the controller keeps
+    # that sample for t_k although it was computed at its own t_{k-1} + h (1 ulp from k h): the
+    # internal reference differs in the last bit now and then (first at 0.482 s), which the loop
+    # carries to ~5e-13 over 1 s. 1e-9 leaves room for that, and is 1e6 below the Gauss-Seidel gap.
+    assert np.abs(got - master("jacobi")).max() < 1e-9
+    assert np.abs(got - master("gauss-seidel")).max() > 1e-3
