@@ -5,9 +5,11 @@
   cluster. The FMU files travel to the workers as bytes with each task, so workers need no
   shared file system.
 - Nothing is lost: each finished case is appended to `results.jsonl` (flushed and fsynced) as it
-  arrives; a rerun skips the case ids already there. A case whose worker dies every time it runs
-  it is recorded as "failed" (dask's KilledWorker) and the campaign goes on; a worker killed
-  once is replaced by the nanny and its case rescheduled.
+  arrives; a rerun skips the case ids already there, as long as they were run by FMUs built
+  from the same code (each row carries `fmu_version`, from the FMUs' source hashes).
+- A case whose worker dies every time it runs it is recorded as "failed" (dask's KilledWorker)
+  and the campaign goes on; a worker killed once is replaced by the nanny and its case
+  rescheduled.
 
 Outcome of a case: "converged" (ran to the end with the yaw and position errors after
 convergence within their bands), "bounded" (ran to the end, outside a band), "diverged" (a limit
@@ -83,26 +85,22 @@ def run_case(case: dict, *, t_stop: float, h: float, t_settle: float, metrics: t
     return row
 
 
-def _fmu_blobs(fmu_dir) -> dict[str, bytes]:
+def _fmu_blobs(fmu_dir) -> tuple[dict[str, bytes], str]:
+    """The FMU files as bytes, and a version of the FMUs' code (their stored source hashes)."""
     from .build import SPECS, build, fmu_path
+    from .fmubuild import stored_hash
 
     build(fmu_dir)
-    return {fmu_path(s, fmu_dir).name: fmu_path(s, fmu_dir).read_bytes() for s in SPECS}
+    paths = [fmu_path(s, fmu_dir) for s in SPECS]
+    version = hashlib.sha1("".join(stored_hash(p) or "" for p in paths).encode()).hexdigest()[:12]
+    return {p.name: p.read_bytes() for p in paths}, version
 
 
-def finished_ids(out_dir: Path) -> set[str]:
-    path = Path(out_dir) / RESULTS
-    if not path.exists():
-        return set()
-    ids = set()
-    for line in path.read_text().splitlines():
-        line = line.strip()
-        if line:
-            try:
-                ids.add(json.loads(line)["case_id"])
-            except (json.JSONDecodeError, KeyError):
-                continue  # a line cut short by an interruption: that case runs again
-    return ids
+def finished_ids(out_dir: Path, fmu_version: Optional[str] = None) -> set[str]:
+    """Case ids already in results.jsonl (with fmu_version: only those run by these FMUs; a
+    result of older code is not reused, the case runs again and its newer row counts)."""
+    return {r["case_id"] for r in read_results(out_dir)
+            if fmu_version is None or r.get("fmu_version") == fmu_version}
 
 
 def read_results(out_dir: Path) -> list[dict]:
@@ -113,7 +111,7 @@ def read_results(out_dir: Path) -> list[dict]:
             try:
                 rows.append(json.loads(line))
             except json.JSONDecodeError:
-                continue
+                continue  # a line cut short by an interruption: that case runs again
     return rows
 
 
@@ -158,7 +156,8 @@ def run_campaign(spec: CampaignSpec, out_dir, *, fmu_dir="fmus", scheduler: Opti
     (out / "spec.toml").write_text(Path(spec.source).read_text() if spec.source and Path(spec.source).exists()
                                    else json.dumps({"name": spec.name}))
     cases = spec.cases()
-    done = finished_ids(out) & {c.id for c in cases}
+    blobs, version = _fmu_blobs(fmu_dir)
+    done = finished_ids(out, version) & {c.id for c in cases}
     todo = [c for c in cases if c.id not in done]
     if max_cases is not None:
         todo = todo[:max_cases]
@@ -166,7 +165,6 @@ def run_campaign(spec: CampaignSpec, out_dir, *, fmu_dir="fmus", scheduler: Opti
         print(f"campaign {spec.name}: {len(cases)} cases, {len(done)} already finished, {len(todo)} to run",
               file=sys.stderr)
     if todo:
-        blobs = _fmu_blobs(fmu_dir)
         # one task per worker at a time, so a worker that dies takes only its own case with it
         # (a case queued behind it would otherwise count the crash too), and a case whose
         # worker died 3 times is given up as "failed"
@@ -196,13 +194,13 @@ def run_campaign(spec: CampaignSpec, out_dir, *, fmu_dir="fmus", scheduler: Opti
                         row = _failed(case, f"worker crashed running this case: {e}")
                     except Exception as e:  # the case raised: record it and go on
                         row = _failed(case, f"{type(e).__name__}: {e}")
-                    ledger.add(row)
+                    ledger.add({**row, "fmu_version": version})
             finally:
                 ledger.close()
                 client.close()
                 if cluster is not None:
                     cluster.close()
-    by_id = {r["case_id"]: r for r in read_results(out)}
+    by_id = {r["case_id"]: r for r in read_results(out) if r.get("fmu_version") == version}
     return [by_id[c.id] for c in cases if c.id in by_id]
 
 

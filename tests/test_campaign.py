@@ -178,3 +178,17 @@ def test_interrupted_campaign_resumes_without_rerunning(fmu_dir, tmp_path):
     assert len(rows) == 4 and len(lines) == 4
     assert lines[:2] == before  # the finished cases were neither rerun nor rewritten
     assert {json.loads(x)["case_id"] for x in lines} == {c.id for c in spec.cases()}
+
+
+@pytest.mark.fmu
+def test_results_of_other_fmu_code_are_not_reused(fmu_dir, tmp_path):
+    """Rows written by FMUs built from other code do not count as finished: the cases run again."""
+    spec = _spec(tmp_path)
+    out = tmp_path / "out"
+    run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True, max_cases=2)
+    path = out / RESULTS
+    stale = [dict(json.loads(x), fmu_version="older-code") for x in path.read_text().splitlines()]
+    path.write_text("".join(json.dumps(r) + "\n" for r in stale))
+    rows = run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True)
+    assert len(rows) == 4 and all(r["fmu_version"] != "older-code" for r in rows)
+    assert len(path.read_text().splitlines()) == 2 + 4  # the old rows stay, nothing is deleted
