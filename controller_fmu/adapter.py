@@ -181,10 +181,11 @@ class EventTriggeredControllerAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
 
     def output(self):
         """The control output at the current communication point (cached until an input changes)."""
-        if self._out is None:
+        out = self._out
+        if out is None:
             eta, eta_dot, ref, ref_dot = self._sample(self._time)
-            self._out = self._core.evaluate(self._time, eta, eta_dot, ref, ref_dot)
-        return self._out
+            out = self._out = self._core.evaluate(self._time, eta, eta_dot, ref, ref_dot)
+        return out
 
     @guarded
     def do_step(self, current_time, step_size):
@@ -225,26 +226,24 @@ def _collect_parameters(slave) -> ControllerParameters:
     return collect(ControllerParameters, slave, PARAMETER_DOCS)
 
 
-def _output_property(fn):
-    return property(lambda self: fn(self, self.output(), self._core))
-
-
+# Outputs at the current sample, each one function of the cached ControlOutput (fmi2GetReal
+# calls these once per variable, so they are kept to one call each).
 _GETTERS = {
-    "tau_T": lambda s, o, c: o.tau_T,
-    "tau_phi": lambda s, o, c: o.u_a[0],
-    "tau_theta": lambda s, o, c: o.u_a[1],
-    "tau_psi": lambda s, o, c: o.u_a[2],
-    "phi_d": lambda s, o, c: o.eta_d[0],
-    "theta_d": lambda s, o, c: o.eta_d[1],
+    "tau_T": lambda self: self.output().tau_T,
+    "tau_phi": lambda self: self.output().u_a[0],
+    "tau_theta": lambda self: self.output().u_a[1],
+    "tau_psi": lambda self: self.output().u_a[2],
+    "phi_d": lambda self: self.output().eta_d[0],
+    "theta_d": lambda self: self.output().eta_d[1],
 }
 for _i in range(6):
-    _GETTERS[f"u_a_{_i + 1}"] = lambda s, o, c, i=_i: o.u_a[i]
-    _GETTERS[f"beta_{_i + 1}"] = lambda s, o, c, i=_i: o.beta[i]
-    _GETTERS[f"v1_{_i + 1}"] = lambda s, o, c, i=_i: o.v1[i]
-    _GETTERS[f"event_{_i + 1}"] = lambda s, o, c, i=_i: bool(o.events[i])
-    _GETTERS[f"n_tx_{_i + 1}"] = lambda s, o, c, i=_i: int(c.transmissions[i] + o.events[i])
+    _GETTERS[f"u_a_{_i + 1}"] = lambda self, i=_i: self.output().u_a[i]
+    _GETTERS[f"beta_{_i + 1}"] = lambda self, i=_i: self.output().beta[i]
+    _GETTERS[f"v1_{_i + 1}"] = lambda self, i=_i: self.output().v1[i]
+    _GETTERS[f"event_{_i + 1}"] = lambda self, i=_i: bool(self.output().events[i])
+    _GETTERS[f"n_tx_{_i + 1}"] = lambda self, i=_i: int(self._core.transmissions[i] + self.output().events[i])
 for _name, _fn in _GETTERS.items():
-    setattr(EventTriggeredControllerAdapter, _name, _output_property(_fn))
+    setattr(EventTriggeredControllerAdapter, _name, property(_fn))
 for _i in range(6):
     setattr(EventTriggeredControllerAdapter, f"Lambda_hat_{_i + 1}", property(lambda self, i=_i: self._core.Lambda_hat[i]))
 for _i in range(3):

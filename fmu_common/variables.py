@@ -209,6 +209,10 @@ class FastRealAccess:
 
 # Factories instead of lambdas in the loop: each closure must capture its own var.
 def _make_getter(slave, attr: str):
+    prop = getattr(type(slave), attr, None)
+    if isinstance(prop, property):  # computed outputs: call the function itself, one level less
+        fget = prop.fget
+        return lambda: fget(slave)
     return lambda: getattr(slave, attr)
 
 
