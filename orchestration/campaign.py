@@ -132,7 +132,8 @@ class _Ledger:
         self.failed += row["outcome"] in ("failed", "fmu_error", "diverged")
         if not self.quiet:
             el = time.perf_counter() - self.t0
-            print(f"  [{self.done}/{self.total}] {row['case_id']} {row['outcome']:9s} "
+            filled = round(20 * self.done / max(self.total, 1))
+            print(f"  [{'#' * filled}{'.' * (20 - filled)}] {self.done}/{self.total} {row['case_id']} {row['outcome']:9s} "
                   f"({row.get('wall_s') or 0:.1f} s) | done {self.done}, not converged/failed {self.failed}, "
                   f"remaining {self.total - self.done}, elapsed {el:.0f} s", file=sys.stderr, flush=True)
 
