@@ -65,10 +65,12 @@ def stops_coping(spec: CampaignSpec, rows) -> list[dict[str, Any]]:
     for label, rs in _lines(spec, rows):
         rs = sorted(rs, key=lambda r: order.get(r[first.name], 0)) if order else rs
         bad = next((r for r in rs if r["outcome"] != "converged"), None)
+        by = {o: [r[first.name] for r in rs if r["outcome"] == o] for o in OUTCOME_COLOURS}
         out.append({"line": label, "axis": first.name,
                     "first_not_converged": None if bad is None else bad[first.name],
                     "outcome": None if bad is None else bad["outcome"],
-                    "detail": None if bad is None else (bad.get("message") or "")[:120]})
+                    "detail": None if bad is None else (bad.get("message") or "")[:120],
+                    **{f"{o}_at": v for o, v in by.items() if v}})
     return out
 
 
@@ -174,9 +176,12 @@ def summarise(spec: CampaignSpec, rows, out_dir, *, dpi: int = 150) -> dict[str,
              f"{len(rows)} cases, {spec.t_stop:g} s at h = {spec.h * 1e3:g} ms; outcomes: "
              + ", ".join(f"{k} {v}" for k, v in counts.items() if v), "",
              "## Where the controller stops coping", "",
-             f"| line | first {axes[0]} that does not converge | outcome | detail |", "|---|---|---|---|"]
+             f"| line | first {axes[0]} that does not converge | outcome | {axes[0]} per outcome |",
+             "|---|---|---|---|"]
     lines += [f"| {c['line']} | {'-' if c['first_not_converged'] is None else c['first_not_converged']} | "
-              f"{c['outcome'] or 'all converged'} | {c['detail'] or ''} |" for c in coping]
+              f"{c['outcome'] or 'all converged'} | "
+              + "; ".join(f"{o}: {', '.join(map(str, c[o + '_at']))}" for o in OUTCOME_COLOURS if o + "_at" in c)
+              + " |" for c in coping]
     lines += ["", "## Cases", "",
               "| " + " | ".join(axes + ["outcome", "yaw err [rad]", "pos err [m]", "transmissions", "t_end [s]"]) + " |",
               "|" + "---|" * (len(axes) + 5)]

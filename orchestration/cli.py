@@ -213,9 +213,9 @@ def cmd_campaign(args) -> int:
     counts = ", ".join(f"{k} {v}" for k, v in report["counts"].items() if v)
     print(f"campaign {spec.name}: {len(rows)} of {len(spec.cases())} cases finished ({counts})")
     for c in report["stops_coping"]:
-        where = "converges everywhere" if c["first_not_converged"] is None else \
-            f"first {c['axis']} not converging: {c['first_not_converged']} ({c['outcome']})"
-        print(f"  {c['line']}: {where}")
+        per = "; ".join(f"{o} at {', '.join(map(str, c[o + '_at']))}" for o in
+                        ("converged", "bounded", "diverged", "fmu_error", "failed") if o + "_at" in c)
+        print(f"  {c['line']}: {per}")
     print(f"results: {out / 'results.csv'}, summary: {out / 'summary.md'}")
     return 0
 
