@@ -41,6 +41,7 @@ tests/test_fmu_plumbing.py, which pins the ones we rely on):
 from __future__ import annotations
 
 import difflib
+from contextlib import contextmanager
 import shutil
 import sys
 import tempfile
@@ -85,6 +86,25 @@ def _dispatch_log(component, instance_name, status, category, message):
 
 
 _C_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)  # module lifetime: never collected
+
+
+@contextmanager
+def pythonfmu_host_hygiene(model_identifiers: Sequence[str]):
+    """Around anything that instantiates pythonfmu FMUs (ours or another master).
+
+    The C loader imports resources/<modelIdentifier>.py by module name and leaves resources/ on
+    sys.path. A module of that name cached by an earlier instance whose unzip folder is gone
+    makes the next fmi2Instantiate segfault, so the host keeps none of them: they are dropped
+    before and after, and sys.path is put back."""
+    saved_path = list(sys.path)
+    for m in model_identifiers:
+        sys.modules.pop(m, None)
+    try:
+        yield
+    finally:
+        for m in model_identifiers:
+            sys.modules.pop(m, None)
+        sys.path[:] = saved_path
 
 
 class FmuError(RuntimeError):
@@ -234,23 +254,14 @@ class FmuInstance:
         except Exception:  # pragma: no cover - platform without the helper
             pass
         self._callbacks = cb  # keep alive: the FMU stores the pointer
-        saved_path = list(sys.path)
-        # The C loader imports resources/<modelIdentifier>.py by module name. A
-        # module of that name cached by an earlier (already closed, temp dir
-        # deleted) instance makes fmi2Instantiate segfault, so each instance
-        # imports its own extracted shim and the host keeps none of them.
-        module_name = self.model_description.coSimulation.modelIdentifier
-        sys.modules.pop(module_name, None)
         try:
-            self._call("fmi2Instantiate", self._fmu.instantiate, visible, cb, True)
+            with pythonfmu_host_hygiene([self.model_description.coSimulation.modelIdentifier]):
+                self._call("fmi2Instantiate", self._fmu.instantiate, visible, cb, True)
         except Exception as e:
             if isinstance(e, FmuError):
                 raise
             raise FmuError(self.instance_name, "fmi2Instantiate", None,
                            [m for (_, _, m) in self.messages] + [str(e)]) from None
-        finally:
-            sys.path[:] = saved_path   # pythonfmu leaves resources/ on sys.path
-            sys.modules.pop(module_name, None)
         self._instantiated = True
         return self
 

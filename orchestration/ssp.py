@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import math
 import shutil
-import sys
 import tempfile
 import zipfile
 from contextlib import contextmanager
@@ -68,6 +67,7 @@ import numpy as np
 
 from . import __version__
 from .build import CONTROLLER, PLANT, build, fmu_path
+from .fmuinstance import pythonfmu_host_hygiene
 from .master import Component, Connection, run
 from .scenario import CONNECTIONS, Scenario
 
@@ -320,22 +320,6 @@ def _model_identifiers(path) -> list[str]:
     return ids
 
 
-@contextmanager
-def _host_hygiene(model_identifiers: Sequence[str]):
-    """pythonfmu FMUs import resources/<modelIdentifier>.py into the host and put resources/
-    on sys.path. Masters other than ours leave both behind, and a stale shim module makes the
-    next instantiation segfault (orchestration/fmuinstance.py). So drop them before and after."""
-    saved_path = list(sys.path)
-    for m in model_identifiers:
-        sys.modules.pop(m, None)
-    try:
-        yield
-    finally:
-        for m in model_identifiers:
-            sys.modules.pop(m, None)
-        sys.path[:] = saved_path
-
-
 def _typed_set_value(component, name, value):
     """fmpy.ssp.simulation.set_value with String parameters and xs:boolean literals."""
     variable = component.variables[name]
@@ -382,7 +366,7 @@ def run_fmpy_ssp(path: Path | str, *, t_stop: Optional[float] = None, h: Optiona
     t0, t_stop, h = _experiment(system, t_stop, h)
     pset = _as_fmpy_parameter_set(system)
     patch = mock.patch.object(fsim, "set_value", _typed_set_value) if patch_set_value else _null()
-    with _host_hygiene(_model_identifiers(path)), patch:
+    with pythonfmu_host_hygiene(_model_identifiers(path)), patch:
         raw = fsim.simulate_ssp(str(path), start_time=t0, stop_time=t_stop, step_size=h, parameter_set=pset)
     out = raw.copy()
     out["time"] = t0 + h * np.arange(1, len(raw) + 1)
@@ -414,7 +398,7 @@ def run_libcosim_ssp(path: Path | str, *, t_stop: Optional[float] = None, h: Opt
     if h_ns <= 0 or abs(h_ns * 1e-9 - h) > 1e-15 * max(1.0, h):
         raise ValueError(f"libcosim counts time in whole nanoseconds; h = {h!r} s is not")
     n_steps = int(round((t_stop - t0) / h))
-    with _host_hygiene(_model_identifiers(path)), _extracted(path) as folder:
+    with pythonfmu_host_hygiene(_model_identifiers(path)), _extracted(path) as folder:
         execution = CosimExecution.from_ssp_file(str(folder), step_size=h_ns)
         observer = CosimObserver.create_time_series(buffer_size=n_steps + 2)
         execution.add_observer(observer)

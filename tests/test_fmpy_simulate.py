@@ -22,7 +22,6 @@ command line runs one simulation per process and is not affected.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +30,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.util import read_csv
 
 from controller_fmu.reference import paper_reference
-from orchestration.fmuinstance import FmuInstance
+from orchestration.fmuinstance import FmuInstance, pythonfmu_host_hygiene
 from orchestration.scenario import Scenario, run_closed_loop
 
 pytestmark = pytest.mark.fmu
@@ -50,13 +49,8 @@ HELD = ["tau_T", "tau_phi", "tau_theta", "tau_psi", "u_a_4", "u_a_5", "u_a_6"]
 def simulate(fmu_path, **kwargs) -> np.ndarray:
     """fmpy.simulate_fmu, safe to call more than once per process for pythonfmu FMUs."""
     module = read_model_description(str(fmu_path)).coSimulation.modelIdentifier
-    saved_path = list(sys.path)
-    sys.modules.pop(module, None)
-    try:
+    with pythonfmu_host_hygiene([module]):
         return simulate_fmu(str(fmu_path), **kwargs)
-    finally:
-        sys.modules.pop(module, None)
-        sys.path[:] = saved_path  # pythonfmu leaves resources/ on sys.path
 
 
 def controller_io(fmu_path) -> tuple[list[str], list[str]]:
