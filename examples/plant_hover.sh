@@ -10,7 +10,7 @@ out=${1:-results/examples}
 mkdir -p "$out"
 
 # fmus/ is build output: (re)build it when missing or stale
-python -c "from orchestration.build import build; build()"
+python -c "from orchestration.fmi.build import build; build()"
 
 # Trim: tau_T = m*g = 19.6 N (eq. (3) applies rho_4 to tau_T*cos(phi)*cos(theta) - m*g, so the
 # trim does not depend on the loss of effectiveness); disturbances off; bias faults never start.

@@ -1,6 +1,6 @@
 """Generic FMI 2 plumbing shared by the project's FMU adapters.
 
-This package is bundled *inside* every FMU (see orchestration/fmubuild.py),
+This package is bundled *inside* every FMU (see orchestration/fmi/fmubuild.py),
 so it may import only the standard library and pythonfmu -- never fmpy,
 which exists on the master side only.
 """

@@ -11,7 +11,7 @@ How pythonfmu 0.7's C++ layer calls a slave (PySlaveInstance.cpp):
 - fmi2DeSerializeFMUstate: ``SlaveClass._fmu_state_from_bytes(bytes)``.
 Any Python exception in these makes pythonfmu release the slave's objects twice (see errors.py),
 so every method here catches everything and reports it by logging with status error (the host
-sees the message; orchestration.fmuinstance turns a logged error into FmuError).
+sees the message; orchestration.fmi.fmuinstance turns a logged error into FmuError).
 
 A state is a plain JSON-safe dict (so serialization is json and exact: floats are written with
 repr, which round-trips every double; NaN and inf use Python's json extension):
@@ -43,7 +43,7 @@ class FmuStateMixin:
     """
 
     STATE_KIND = "?"
-    # read by orchestration/fmubuild.py to write the capability flags
+    # read by orchestration/fmi/fmubuild.py to write the capability flags
     can_get_and_set_fmu_state = True
     can_serialize_fmu_state = True
 

@@ -12,7 +12,7 @@ An adapter declares its interface once, as a class attribute::
             super().__init__(**kw)
             register_variables(self, self.VARIABLES)
 
-The same table is read by orchestration/fmubuild.py to post-process the
+The same table is read by orchestration/fmi/fmubuild.py to post-process the
 modelDescription (units, dependencies, InitialUnknowns), so this module is the
 single source of truth for the interface.
 

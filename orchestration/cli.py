@@ -11,11 +11,11 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from .build import DEFAULT_FMU_DIR, build
-from .fmubuild import validate
-from .fmuinstance import FmuError
-from .master import SimulationError
-from .scenario import (PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, STEP, STOP_TIME, T_SETTLE, Scenario,
+from .fmi.build import DEFAULT_FMU_DIR, build
+from .fmi.fmubuild import validate
+from .fmi.fmuinstance import FmuError
+from .fmi.master import SimulationError
+from .study.scenario import (PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, STEP, STOP_TIME, T_SETTLE, Scenario,
                        parse_overrides, run_closed_loop)
 
 CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
@@ -68,8 +68,8 @@ def _scenario_from(args) -> Scenario:
 
 
 def cmd_simulate(args) -> int:
-    from .plots import save_all
-    from .results import summary, write_csv
+    from .study.plots import save_all
+    from .study.results import summary, write_csv
 
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -126,7 +126,7 @@ def settle_time(t_stop: float) -> float:
 
 def _table(results, sc: Scenario) -> str:
     """Transmissions per channel (ours and Table 2) and tracking error after convergence."""
-    from .results import channel_metrics
+    from .study.results import channel_metrics
 
     t_settle = settle_time(sc.t_stop)
     lines = [f"paper scenario: {sc.t_stop:g} s at h = {sc.h * 1e3:g} ms "
@@ -145,7 +145,7 @@ def _table(results, sc: Scenario) -> str:
 
 
 def cmd_bench(args) -> int:
-    from .inprocess import run_inprocess
+    from .study.inprocess import run_inprocess
 
     sc = Scenario(t_stop=args.stop_time, h=args.step)
     build(args.fmu_dir)
@@ -175,7 +175,7 @@ def cmd_bench(args) -> int:
 
 def cmd_reproduce(args) -> int:
     """The whole study (schemes x triggers) through the FMUs: figures, Table 2, metrics, REPORT.md."""
-    from .reproduce import COMPARISON, reproduce
+    from .study.reproduce import COMPARISON, reproduce
 
     schemes = [s.strip() for item in args.schemes for s in item.split(",") if s.strip()]
     triggers = [s.strip() for item in args.triggers for s in item.split(",") if s.strip()]
@@ -201,9 +201,9 @@ def cmd_reproduce(args) -> int:
 
 def cmd_campaign(args) -> int:
     """A fault campaign on dask.distributed; resumes by skipping the cases already finished."""
-    from .campaign import run_campaign
-    from .campaign_report import summarise
-    from .campaign_spec import load_spec
+    from .campaign.runner import run_campaign
+    from .campaign.report import summarise
+    from .campaign.spec import load_spec
 
     spec = load_spec(args.spec)
     out = Path(args.output or Path("campaigns_out") / spec.name)
@@ -221,7 +221,7 @@ def cmd_campaign(args) -> int:
 
 
 def _study_table(out) -> str:
-    from .results import format_table
+    from .study.results import format_table
 
     rows = []
     for case in out["cases"].values():
@@ -283,8 +283,8 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("--quiet", action="store_true", help="no progress output")
     c.set_defaults(func=cmd_campaign)
 
-    from .container import register as register_container
-    from .ssp import register as register_ssp
+    from .interop.container import register as register_container
+    from .interop.ssp import register as register_ssp
     register_ssp(sub)
     register_container(sub)
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from orchestration.build import build
+from orchestration.fmi.build import build
 
 
 @pytest.fixture(scope="session")

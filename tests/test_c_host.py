@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 from fmpy import extract, read_model_description
 
-from orchestration.fmuinstance import FmuInstance
+from orchestration.fmi.fmuinstance import FmuInstance
 
 pytestmark = [pytest.mark.fmu,
               pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the C host is Linux-only")]

@@ -13,10 +13,10 @@ import time
 import cloudpickle
 import pytest
 
-from orchestration.build import SPECS, fmu_path
-from orchestration.campaign import RESULTS, read_results, run_campaign, run_case
-from orchestration.campaign_report import summarise
-from orchestration.campaign_spec import load_spec, parse_spec
+from orchestration.fmi.build import SPECS, fmu_path
+from orchestration.campaign.runner import RESULTS, read_results, run_campaign, run_case
+from orchestration.campaign.report import summarise
+from orchestration.campaign.spec import load_spec, parse_spec
 
 cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the crash runner below goes to workers
 

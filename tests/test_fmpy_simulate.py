@@ -16,7 +16,7 @@ Input), and what that means here:
 
 In-process, a second plain fmpy.simulate_fmu of the same pythonfmu FMU segfaults: the first run
 left its shim module resources/<model>.py in sys.modules and deleted its unzip folder (see
-orchestration/fmuinstance.py). simulate() below drops that module around each run. The fmpy
+orchestration/fmi/fmuinstance.py). simulate() below drops that module around each run. The fmpy
 command line runs one simulation per process and is not affected.
 """
 from __future__ import annotations
@@ -30,8 +30,8 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.util import read_csv
 
 from controller_fmu.reference import paper_reference
-from orchestration.fmuinstance import FmuInstance, pythonfmu_host_hygiene
-from orchestration.scenario import Scenario, run_closed_loop
+from orchestration.fmi.fmuinstance import FmuInstance, pythonfmu_host_hygiene
+from orchestration.study.scenario import Scenario, run_closed_loop
 
 pytestmark = pytest.mark.fmu
 
@@ -70,7 +70,7 @@ def write_controller_inputs(path, fmu_dir="fmus", t_stop: float = 1.0) -> np.nda
     """
     ctrl = Path(fmu_dir) / "EventTriggeredController.fmu"
     if not ctrl.exists():
-        from orchestration.build import build
+        from orchestration.fmi.build import build
         build(fmu_dir)
     ins, outs = controller_io(ctrl)
     res = run_closed_loop(Scenario(t_stop=t_stop, h=H), fmu_dir=fmu_dir,

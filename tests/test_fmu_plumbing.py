@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from orchestration.fmubuild import build_fmu, is_stale, validate
-from orchestration.fmuinstance import FmuError, FmuInstance
+from orchestration.fmi.fmubuild import build_fmu, is_stale, validate
+from orchestration.fmi.fmuinstance import FmuError, FmuInstance
 
 FMU_COMMON = Path(__file__).resolve().parents[1] / "fmu_common"
 

@@ -1,6 +1,6 @@
 """FMU state: fmi2GetFMUstate / SetFMUstate / (De)SerializeFMUstate of both FMUs, in the closed loop.
 
-The loop is the scenario's (orchestration.scenario.CONNECTIONS, Gauss-Seidel, controller first,
+The loop is the scenario's (orchestration.study.scenario.CONNECTIONS, Gauss-Seidel, controller first,
 external Sect. 5 reference), driven by hand through FmuInstance so that the states can be taken
 in the middle of a communication point: after the inputs of t_k were set and the outputs read
 (so the controller's cached output and the plant's u_f cache are part of what must round-trip).
@@ -12,9 +12,9 @@ import struct
 import pytest
 from fmpy import read_model_description
 
-from orchestration.build import CONTROLLER, PLANT, fmu_path
-from orchestration.fmuinstance import FmuError, FmuInstance
-from orchestration.scenario import CONNECTIONS, Scenario, reference_inputs
+from orchestration.fmi.build import CONTROLLER, PLANT, fmu_path
+from orchestration.fmi.fmuinstance import FmuError, FmuInstance
+from orchestration.study.scenario import CONNECTIONS, Scenario, reference_inputs
 
 pytestmark = pytest.mark.fmu
 H = 0.001
@@ -167,13 +167,13 @@ def test_foreign_or_corrupt_state_is_refused_without_harm(loop):
 
 
 # --------------------------------------------------------------------------------------------
-# The closed loop as one container FMU (orchestration/container.py): it runs under plain
+# The closed loop as one container FMU (orchestration/interop/container.py): it runs under plain
 # fmpy.simulate_fmu and reproduces the master's Jacobi loop.
 
 @pytest.fixture(scope="module")
 def container(fmu_dir, tmp_path_factory):
     pytest.importorskip("fmu_manipulation_toolbox")
-    from orchestration.container import build_closed_loop_fmu
+    from orchestration.interop.container import build_closed_loop_fmu
     return build_closed_loop_fmu(tmp_path_factory.mktemp("container") / "QuadrotorClosedLoop.fmu", fmu_dir=fmu_dir)
 
 
@@ -189,7 +189,7 @@ def _jacobi_by_hand(fmu_dir, n_steps: int, h: float = H):
     step, steps both from t_k = k h, reads every output."""
     import numpy as np
 
-    from orchestration.scenario import STATES
+    from orchestration.study.scenario import STATES
     c = FmuInstance(fmu_path(CONTROLLER, fmu_dir), "controller_jacobi")
     p = FmuInstance(fmu_path(PLANT, fmu_dir), "plant_jacobi")
     to_c = [(x.src.split(".")[1], x.dst.split(".")[1]) for x in CONNECTIONS if x.dst.startswith("controller.")]
@@ -219,9 +219,9 @@ def _jacobi_by_hand(fmu_dir, n_steps: int, h: float = H):
 
 
 def test_container_validates_and_declares_its_interface(container):
-    from orchestration.container import CONTROLLER_OUTPUTS
-    from orchestration.fmubuild import validate
-    from orchestration.scenario import STATES
+    from orchestration.interop.container import CONTROLLER_OUTPUTS
+    from orchestration.fmi.fmubuild import validate
+    from orchestration.study.scenario import STATES
     assert validate(container) == []
     md = read_model_description(str(container))
     outputs = {v.name for v in md.modelVariables if v.causality == "output"}
@@ -231,7 +231,7 @@ def test_container_validates_and_declares_its_interface(container):
 def test_container_is_the_jacobi_loop(container_run, fmu_dir):
     import numpy as np
 
-    from orchestration.scenario import STATES, Scenario, run_closed_loop
+    from orchestration.study.scenario import STATES, Scenario, run_closed_loop
     got = np.array([container_run[f"plant.{s}"] for s in STATES]).T
     assert len(got) == 1001 and container_run["time"][-1] == pytest.approx(1.0)
     # bitwise: the same FMU calls in the same order with the same doubles

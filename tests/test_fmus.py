@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 
-from orchestration.build import CONTROLLER, PLANT, fmu_path
+from orchestration.fmi.build import CONTROLLER, PLANT, fmu_path
 from orchestration.cli import main
-from orchestration.fmubuild import validate
-from orchestration.fmuinstance import FmuError
-from orchestration.inprocess import run_inprocess
-from orchestration.master import SimulationError
-from orchestration.results import channel_metrics, read_csv
-from orchestration.scenario import Scenario, run_closed_loop
+from orchestration.fmi.fmubuild import validate
+from orchestration.fmi.fmuinstance import FmuError
+from orchestration.study.inprocess import run_inprocess
+from orchestration.fmi.master import SimulationError
+from orchestration.study.results import channel_metrics, read_csv
+from orchestration.study.scenario import Scenario, run_closed_loop
 
 pytestmark = pytest.mark.fmu
 NO_FAULTS = {**{f"rho_{i}": 1.0 for i in range(1, 7)}, **{f"b_amp_{i}": 0.0 for i in range(1, 7)}}

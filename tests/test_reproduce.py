@@ -1,4 +1,4 @@
-"""The study runner (orchestration.reproduce) on a shortened run: files, Table 2, metrics, report.
+"""The study runner (orchestration.study.reproduce) on a shortened run: files, Table 2, metrics, report.
 
 Every expectation is recomputed from the raw CSVs the run wrote; nothing numeric is hard-coded,
 so the test holds whichever cases diverge (CFB and DSC did at the time of writing).
@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from orchestration.cli import main
-from orchestration.reproduce import FIGURES, SCHEMES, TRIGGERS, case_name, reproduce, settle_window
-from orchestration.results import (CHANNELS, channel_bands, channel_metrics, control_effort, read_csv,
+from orchestration.study.reproduce import FIGURES, SCHEMES, TRIGGERS, case_name, reproduce, settle_window
+from orchestration.study.results import (CHANNELS, channel_bands, channel_metrics, control_effort, read_csv,
                                    settling_time)
 
 pytestmark = pytest.mark.fmu

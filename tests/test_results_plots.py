@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from orchestration import plots
-from orchestration.results import (CHANNELS, PAPER_TABLE2, channel_metrics, format_table,
+from orchestration.study import plots
+from orchestration.study.results import (CHANNELS, PAPER_TABLE2, channel_metrics, format_table,
                                    read_csv, summary, transmission_rows, write_csv)
 
 H, N = 0.01, 2001

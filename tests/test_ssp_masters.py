@@ -15,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestration import fmuinstance
-from orchestration import master as master_mod
-from orchestration import ssp
-from orchestration.scenario import STATES
+from orchestration.fmi import fmuinstance
+from orchestration.fmi import master as master_mod
+from orchestration.interop import ssp
+from orchestration.study.scenario import STATES
 
 pytestmark = pytest.mark.fmu
 

@@ -15,8 +15,8 @@ import numpy as np
 
 from controller_fmu.reference import paper_reference
 
-from .build import CONTROLLER, PLANT, build, fmu_path
-from .master import Component, Connection, Limit, run
+from ..fmi.build import CONTROLLER, PLANT, build, fmu_path
+from ..fmi.master import Component, Connection, Limit, run
 
 CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
 STATES = CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)

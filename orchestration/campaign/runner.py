@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Optional
 
-from .campaign_spec import Case, CampaignSpec
+from .spec import Case, CampaignSpec
 
 RESULTS = "results.jsonl"
 BANDS = {"psi": 0.05, "z": 0.1, "x": 0.1, "y": 0.1}  # rad, m: the aims of the paper scenario
@@ -50,10 +50,10 @@ def _materialise(blobs: dict[str, bytes]) -> str:
 def run_case(case: dict, *, t_stop: float, h: float, t_settle: float, metrics: tuple,
              fmu_blobs: dict[str, bytes]) -> dict[str, Any]:
     """Run one case through the FMUs (in a worker) and return its result row."""
-    from .fmuinstance import FmuError
-    from .master import SimulationError
-    from .results import channel_metrics
-    from .scenario import Scenario, run_closed_loop
+    from ..fmi.fmuinstance import FmuError
+    from ..fmi.master import SimulationError
+    from ..study.results import channel_metrics
+    from ..study.scenario import Scenario, run_closed_loop
 
     fmu_dir = _materialise(fmu_blobs)
     row: dict[str, Any] = {"case_id": case["id"], **case["axes"], "outcome": None, "t_end": None,
@@ -87,8 +87,8 @@ def run_case(case: dict, *, t_stop: float, h: float, t_settle: float, metrics: t
 
 def _fmu_blobs(fmu_dir) -> tuple[dict[str, bytes], str]:
     """The FMU files as bytes, and a version of the FMUs' code (their stored source hashes)."""
-    from .build import SPECS, build, fmu_path
-    from .fmubuild import stored_hash
+    from ..fmi.build import SPECS, build, fmu_path
+    from ..fmi.fmubuild import stored_hash
 
     build(fmu_dir)
     paths = [fmu_path(s, fmu_dir) for s in SPECS]

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
-from .campaign_spec import CampaignSpec
+from .spec import CampaignSpec
 
 OUTCOME_COLOURS = {"converged": "#2ca02c", "bounded": "#dbb40c", "diverged": "#d62728",
                    "fmu_error": "#9467bd", "failed": "#222222"}

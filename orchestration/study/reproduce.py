@@ -19,9 +19,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .build import build
-from .fmuinstance import FmuError
-from .master import SimulationError
+from ..fmi.build import build
+from ..fmi.fmuinstance import FmuError
+from ..fmi.master import SimulationError
 from .results import (CHANNELS, channel_bands, markdown_table, read_csv, study_metrics, write_csv,
                       write_rows_csv)
 from .scenario import PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, T_SETTLE, Scenario, run_closed_loop

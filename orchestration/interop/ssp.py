@@ -5,7 +5,7 @@ resources/. The .ssd holds:
 - both components (controller first, then plant);
 - their connectors: every output, the inputs that a connection drives, and a `parameter`
   connector for each bound parameter;
-- `orchestration.scenario.CONNECTIONS`;
+- `orchestration.study.scenario.CONNECTIONS`;
 - one inline ParameterSet per component (plant form=channel, controller
   internal_reference=true, plus any overrides);
 - DefaultExperiment start/stop, with the step size in the OSP annotation that libcosim reads
@@ -16,7 +16,7 @@ reference source, so the controller makes the reference itself (`internal_refere
 fmpy 0.3.32 also mis-wires any declared input that no connection drives (see below).
 
 Three masters:
-- `run_ssp()`: ours (`orchestration.master.run`), on the components, connections and
+- `run_ssp()`: ours (`orchestration.fmi.master.run`), on the components, connections and
   parameters read back from the archive.
 - `run_fmpy_ssp()`: fmpy's `fmpy.ssp.simulation.simulate_ssp`, with the two workarounds below.
 - `run_libcosim_ssp()`: libcosim (libcosimpy), on the same archive through its SSP loader.
@@ -41,7 +41,7 @@ What each master does differently (fmpy 0.3.32, libcosimpy 0.0.6, pythonfmu 0.7 
   unconnected inputs are not declared.
 - fmpy neither drops the FMUs' shim modules from sys.modules nor restores sys.path. A
   later instantiation of the same FMU from a deleted unzip folder then segfaults
-  (orchestration/fmuinstance.py). `run_fmpy_ssp` and `run_libcosim_ssp` clean up around the
+  (orchestration/fmi/fmuinstance.py). `run_fmpy_ssp` and `run_libcosim_ssp` clean up around the
   call.
 - libcosim applies the ParameterSets as initial values, so it needs no workaround. It keeps
   time as integer nanoseconds, so h must be a whole number of nanoseconds. Its t_k =
@@ -65,11 +65,11 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 
-from . import __version__
-from .build import CONTROLLER, PLANT, build, fmu_path
-from .fmuinstance import pythonfmu_host_hygiene
-from .master import Component, Connection, run
-from .scenario import CONNECTIONS, Scenario
+from .. import __version__
+from ..fmi.build import CONTROLLER, PLANT, build, fmu_path
+from ..fmi.fmuinstance import pythonfmu_host_hygiene
+from ..fmi.master import Component, Connection, run
+from ..study.scenario import CONNECTIONS, Scenario
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -149,7 +149,7 @@ def export_ssp(path: Path | str = DEFAULT_SSP, *, fmu_dir: Path | str = "fmus", 
 
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {
         "version": "1.0", "name": SYSTEM_NAME,
-        "generationTool": f"quadfmu {__version__} orchestration/ssp.py"})
+        "generationTool": f"quadfmu {__version__} orchestration/interop/ssp.py"})
     system = ET.SubElement(root, _q("ssd", "System"), {
         "name": SYSTEM_NAME,
         "description": "Quadrotor plant and event-triggered controller, closed loop of Sect. 5"})
@@ -298,7 +298,7 @@ def _extracted(path):
 
 def run_ssp(path: Path | str, *, t_stop: Optional[float] = None, h: Optional[float] = None,
             coupling: str = "jacobi", record: Optional[Sequence[str]] = None, limits=()) -> np.ndarray:
-    """Run an SSP through our master (orchestration.master.run). t_stop and h default to the
+    """Run an SSP through our master (orchestration.fmi.master.run). t_stop and h default to the
     SSP's DefaultExperiment and step-size annotation. coupling defaults to "jacobi", the scheme
     of fmpy's SSP master and libcosim."""
     system = read_ssp(path)
@@ -485,7 +485,7 @@ def register(subparsers) -> None:
 
 
 def _cmd_export_ssp(args) -> int:
-    from .scenario import parse_overrides
+    from ..study.scenario import parse_overrides
 
     plant, controller = parse_overrides(args.set)
     path = export_ssp(args.output, fmu_dir=args.fmu_dir, t_stop=args.stop_time, h=args.step,

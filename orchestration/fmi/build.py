@@ -4,10 +4,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import __version__
+from .. import __version__
 from .fmubuild import build_fmu, is_stale
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # the repository (or site-packages) holding plant_fmu/
 DEFAULT_FMU_DIR = Path("fmus")
 
 

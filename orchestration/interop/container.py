@@ -1,4 +1,4 @@
-"""The closed loop of orchestration.scenario as ONE co-simulation FMU (an FMU container).
+"""The closed loop of orchestration.study.scenario as ONE co-simulation FMU (an FMU container).
 
 For tools that import one FMU at a time: `fmpy simulate fmus/QuadrotorClosedLoop.fmu` runs the
 paper's loop (plant form = channel, internal Sect. 5 reference) with no Python scripting.
@@ -12,7 +12,7 @@ Coupling inside the container: the toolbox's default "parallel" mode is JACOBI. 
 1 ms step sets every embedded input from the outputs read after the previous step, steps both
 FMUs from t_k = k h, then reads every output. The controller's commands therefore reach the
 plant one step late: the plant integrates [t_k, t_k + h) with the controller output evaluated
-at t_k from x(t_{k-1}). That is orchestration.master's coupling="jacobi". The plant is placed
+at t_k from x(t_{k-1}). That is orchestration.fmi.master's coupling="jacobi". The plant is placed
 first in the configuration, so the toolbox initializes it first (its initialization order cuts
 the loop before the first FMU). The controller then starts its filters from x(t0), not from
 zero inputs. The container's outputs are live reads of the embedded FMUs. The exposed
@@ -26,14 +26,14 @@ import tempfile
 from pathlib import Path
 from typing import Mapping, Optional
 
-from .build import CONTROLLER, PLANT, build, fmu_path
-from .scenario import CONNECTIONS, PLANT_FORM, STATES, STEP
+from ..fmi.build import CONTROLLER, PLANT, build, fmu_path
+from ..study.scenario import CONNECTIONS, PLANT_FORM, STATES, STEP
 
 DEFAULT_DEST = Path("fmus") / "QuadrotorClosedLoop.fmu"
 # controller outputs exposed next to the 12 plant states
 CONTROLLER_OUTPUTS = ("tau_T", "tau_phi", "tau_theta", "tau_psi", "u_a_4", "u_a_5", "u_a_6", "phi_d", "theta_d",
                       *(f"n_tx_{i}" for i in range(1, 7)))
-COUPLING = "jacobi"  # what the container does, in orchestration.master's terms
+COUPLING = "jacobi"  # what the container does, in orchestration.fmi.master's terms
 
 
 def _start_literal(value) -> str:
@@ -93,7 +93,7 @@ def build_closed_loop_fmu(dest: Path | str = DEFAULT_DEST, *, fmu_dir: Path | st
 
 
 def cmd_build_container(args) -> int:
-    from .fmubuild import validate
+    from ..fmi.fmubuild import validate
 
     path = build_closed_loop_fmu(args.dest, fmu_dir=args.fmu_dir)
     problems = validate(path)
