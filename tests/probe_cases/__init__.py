@@ -1,0 +1,1 @@
+"""Probe cases by area (see tests/probe.py)."""
