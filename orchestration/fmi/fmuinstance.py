@@ -41,6 +41,7 @@ tests/test_fmu_plumbing.py, which pins the ones we rely on):
 from __future__ import annotations
 
 import difflib
+import logging
 from contextlib import contextmanager
 import shutil
 import sys
@@ -63,6 +64,7 @@ from fmpy.fmi2 import (
 from fmpy.fmi1 import printLogMessage
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
+_FMU_LOG = logging.getLogger("quadfmu.fmu")  # every message an FMU logs, at DEBUG (quadfmu --verbose)
 
 
 def _status_label(status: Optional[int]) -> str:
@@ -215,6 +217,7 @@ class FmuInstance:
         cat = category.decode("utf-8", "replace") if category else ""
         msg = message.decode("utf-8", "replace") if message else ""
         self.messages.append((status, cat, msg))
+        _FMU_LOG.debug("[%s:%s:%s] %s", self.instance_name, _status_label(status), cat, msg)
         if self.echo_log:
             print(f"[{self.instance_name}:{_status_label(status)}:{cat}] {msg}", file=sys.stderr)
 
