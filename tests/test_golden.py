@@ -75,8 +75,8 @@ def assert_matches(label: str, got, want, *, h: float) -> None:
         k, j = np.argwhere(bad)[0]
         ratio = np.nanmax(np.where(tol > 0, np.abs(g - w) / np.where(tol > 0, tol, 1.0), np.inf) * bad)
         raise AssertionError(
-            f"{label}[{j}] leaves the golden first at step {k} (t = {k * h:.3f} s): got {g[k, j]!r}, "
-            f"golden {w[k, j]!r}, allowed {tol[k, j]:.3g}; {int(bad.sum())} values off, worst "
+            f"{label}[{j}] leaves the golden first at step {k} (t = {k * h:.3f} s): got {float(g[k, j])!r}, "
+            f"golden {float(w[k, j])!r}, allowed {tol[k, j]:.3g}; {int(bad.sum())} values off, worst "
             f"{ratio:.3g} x the tolerance")
 
 
