@@ -203,6 +203,48 @@ def test_fault_free_plant_matches_nominal_model_and_faults_change_it():
     assert worst_faulty > 1e-2
 
 
+@pytest.mark.parametrize("form", ["channel", "rigid_body"])
+def test_accelerations_eqs_1_to_3_with_faults(form):
+    """The accelerations written from plant_fmu/README.md, at a state with non-zero attitude,
+    body rates and rotor speed, after every fault onset, with disturbances on:
+    eta_ddot_i = g_i u_f,i + f_i + d_i, u_f,i = rho_i u_i + b_i(t); rigid_body takes u_4..u_6
+    from tau_T through the real attitude, eq. (3). rho_6 starts later (t_rho_6 = 50 s), so that
+    channel is nominal. Every parameter differs from its default, so a swapped one shows."""
+    p = PlantParameters(form=form, m=2.3, g=9.7, a=0.22, Ix=0.57, Iy=0.49, Iz=1.02, Jr=0.02, varpi_r=15.0,
+                        rho=(0.8, 0.7, 0.6, 0.9, 0.75, 0.65), t_rho=(0, 0, 0, 0, 0, 50.0),
+                        b_amp=(5.0, 3.0, 4.0, 5.0, 4.0, 3.0), b_freq=(1.0, 1.1, 2.0, 0.5, 1.3, 2.0),
+                        b_phase=(0.0, 0.3, 0.2, 0.1, 0.0, 0.4), b_onset=(8.0, 8.0, 8.0, 10.0, 10.0, 10.0),
+                        d_scale=0.7)
+    t = 11.3
+    x = [0.2, -0.15, 0.9, 1.2, -0.4, 0.3, 0.6, -0.5, 0.8, 0.1, -0.2, 0.3]
+    T, tq, u_virtual = 25.0, [0.4, -0.3, 0.2], (1.5, -0.8, 0.6)
+    phi, th, psi = x[0], x[1], x[2]
+    pd, td, sd = x[6], x[7], x[8]
+    if form == "channel":
+        u = [*tq, *u_virtual]
+    else:
+        u = [*tq,
+             T * math.cos(phi) * math.cos(th) - p.m * p.g,
+             T * (math.cos(phi) * math.sin(th) * math.cos(psi) + math.sin(phi) * math.sin(psi)),
+             T * (math.cos(phi) * math.sin(th) * math.sin(psi) - math.sin(phi) * math.cos(psi))]
+    rho = [p.rho[i] if t >= p.t_rho[i] else 1.0 for i in range(6)]
+    b = [p.b_amp[i] * math.sin(p.b_freq[i] * t + p.b_phase[i]) for i in range(6)]
+    u_f = [rho[i] * u[i] + b[i] for i in range(6)]
+    g = (p.a / p.Ix, p.a / p.Iy, 1 / p.Iz, 1 / p.m, 1 / p.m, 1 / p.m)
+    f = ((p.Iy - p.Iz) / p.Ix * td * sd + p.Jr / p.Ix * p.varpi_r * td,
+         (p.Iz - p.Ix) / p.Iy * pd * sd - p.Jr / p.Iy * p.varpi_r * pd,
+         (p.Ix - p.Iy) / p.Iz * pd * td, 0.0, 0.0, 0.0)
+    d = [p.d_scale * math.sin(math.pi * t / p.d_div[i] + p.d_phase[i]) for i in range(6)]
+    want = x[6:] + [g[i] * u_f[i] + f[i] + d[i] for i in range(6)]
+    plant = Plant(p)
+    assert plant.derivative(t, x, T, tq, u_virtual) == pytest.approx(want, rel=1e-13, abs=1e-15)
+    plant.x = list(x)
+    plant.update_outputs(t, T, tq, u_virtual)
+    assert plant.u_f == pytest.approx(u_f, rel=1e-13, abs=1e-15)
+    assert plant.b == pytest.approx(b, rel=1e-13, abs=1e-15)
+    assert rho[5] == 1.0 and all(abs(v) > 1e-3 for v in f[:3] + tuple(b))
+
+
 # ----------------------------------------------------------------------------- disturbances
 def test_disturbance_values_table1():
     """d_i of Table 1: d1 = sin(pi t/5), d2 = cos(pi t/6), d3 = sin(pi t/7), d4 = cos(pi t/7),
