@@ -96,7 +96,8 @@ def test_controller_step_latches_first_transmission():
     assert [_get(c, f"event_{i}") for i in range(1, 7)] == [True] * 6
     u_before = _get(c, "u_a_4")
     assert c.do_step(0.0, 0.001)
-    assert [_get(c, f"n_tx_{i}") for i in range(1, 7)] >= [1] * 6
+    # n_tx_i counts the latched first transmission plus this sample's event
+    assert [_get(c, f"n_tx_{i}") for i in range(1, 7)] == [1 + _get(c, f"event_{i}") for i in range(1, 7)]
     # inputs unchanged and errors barely moved: below the threshold, u_a stays held
     assert _get(c, "event_4") is False
     assert _get(c, "u_a_4") == u_before
