@@ -157,10 +157,11 @@ def test_c_host_matches_fmpy(c_host, in_process, mode):
     assert f"code object from '{os.path.join(stdlib, 'encodings', '__pycache__', '__init__.')}" in proc.stderr
 
     rows = parse_host_output(proc.stdout)
-    assert [t for t, _ in rows] == pytest.approx([t for t, _ in in_process], abs=1e-15)
-    worst = max(abs(a - b) / max(1.0, abs(b))
-                for (_, got), (_, ref) in zip(rows, in_process) for a, b in zip(got, ref))
-    assert worst <= 1e-12
+    # bit-identical: the host prints %.17g, which reads back as the same double, and both
+    # compute t_k = k*h
+    assert [t for t, _ in rows] == [t for t, _ in in_process]
+    for k, ((_, got), (_, ref)) in enumerate(zip(rows, in_process)):
+        assert got == ref, (k, [n for n, a, b in zip(OUTPUTS, got, ref) if a != b])
     # the run did something: positive finite thrust, and with constant measurements the z error
     # v1_4 changes only because internal_reference = true makes z_d(t) move inside the FMU
     tau_T = [r[OUTPUTS.index("tau_T")] for _, r in rows]

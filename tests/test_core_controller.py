@@ -236,7 +236,8 @@ def event_run():
 def test_event_trigger_condition_recomputed(event_run):
     """Event mode, 2 s: at every step a channel transmits iff k = 0 or
     |beta - u_a_prev| >= mu|u_a_prev| + s2 (recomputed here from beta and the previous u_a);
-    fewer transmissions than steps on every channel; the loop stays finite."""
+    on every channel more than the first transmission and fewer than one per step; the loop
+    stays finite."""
     ctrl, plant, v1, rows = event_run
     cp = ControllerParameters()
     mu, s2 = np.array(cp.mu), np.array(cp.s2)
@@ -246,7 +247,7 @@ def test_event_trigger_condition_recomputed(event_run):
     n_steps = len(rows)
     assert n_steps == 2000
     assert np.all(ctrl.transmissions < n_steps)
-    assert np.all(ctrl.transmissions >= 1)
+    assert np.all(ctrl.transmissions > 1)  # every channel transmits again after the forced first sample
     assert np.all(np.isfinite(v1)) and all(math.isfinite(v) for v in plant.x)
 
 

@@ -132,7 +132,7 @@ def test_controller_from_input_file_follows_the_closed_loop(fmu_dir, closed_loop
     _, outs = controller_io(fmu_dir / "EventTriggeredController.fmu")
     # t = 0: read after initialization with the first input row, like the master
     for n in outs:
-        assert r[n][0] == pytest.approx(res[f"controller.{n}"][0], rel=1e-12, abs=1e-12), n
+        assert r[n][0] == res[f"controller.{n}"][0], n  # exactly (examples/README.md)
     # the controller's own trajectory is the closed loop's: its state-only outputs agree at every
     # row (not bit for bit: the master evaluates at t_k-1 + h, fmpy's input change makes the
     # adapter evaluate at t_k; measured <= 2.3e-12)

@@ -14,7 +14,7 @@ from orchestration.fmi.fmuinstance import FmuError
 from orchestration.study.inprocess import run_inprocess
 from orchestration.fmi.master import SimulationError
 from orchestration.study.results import channel_metrics, read_csv
-from orchestration.study.scenario import Scenario, run_closed_loop
+from orchestration.study.scenario import STATES, Scenario, run_closed_loop
 
 pytestmark = pytest.mark.fmu
 NO_FAULTS = {**{f"rho_{i}": 1.0 for i in range(1, 7)}, **{f"b_amp_{i}": 0.0 for i in range(1, 7)}}
@@ -61,17 +61,33 @@ def test_fmus_reproduce_the_in_process_cores(paper_run):
         assert int(paper_run[f"controller.event_{i + 1}"][:-1].sum()) == ref["n_tx"][i]
 
 
-def test_fault_free_run_matches_nominal_plant(fmu_dir):
-    """Explicit rho = 1, b = 0 on the faulty plant equals a plant whose fault onsets never come."""
-    sc = Scenario(t_stop=2.0, plant={**NO_FAULTS, "d_scale": 0.0})
-    nominal = Scenario(t_stop=2.0, plant={"d_scale": 0.0, **{f"t_rho_{i}": 1e9 for i in range(1, 7)},
-                                          **{f"b_onset_{i}": 1e9 for i in range(1, 7)}})
-    a = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False)
-    b = run_closed_loop(nominal, fmu_dir=fmu_dir, build_missing=False)
-    for s in ("z", "x", "y", "psi"):
-        np.testing.assert_array_equal(a[f"plant.{s}"], b[f"plant.{s}"])
-    faulty = run_closed_loop(Scenario(t_stop=2.0, plant={"d_scale": 0.0}), fmu_dir=fmu_dir, build_missing=False)
-    assert np.abs(faulty["plant.z"] - a["plant.z"]).max() > 1e-6
+def test_fault_free_run_matches_nominal_plant(fmu_dir, paper_run):
+    """Run past both bias onsets (8 s and 10 s), disturbances on: explicit rho = 1, b_amp = 0 on
+    the faulty plant gives, bitwise, the run of a plant whose faults never start (t_rho and
+    b_onset at 1e9 s), in every state and u_f; the paper's faults (paper_run) change it."""
+    t_stop = 10.5
+    nominal = {**{f"t_rho_{i}": 1e9 for i in range(1, 7)}, **{f"b_onset_{i}": 1e9 for i in range(1, 7)}}
+    a = run_closed_loop(Scenario(t_stop=t_stop, plant=NO_FAULTS), fmu_dir=fmu_dir, build_missing=False)
+    b = run_closed_loop(Scenario(t_stop=t_stop, plant=nominal), fmu_dir=fmu_dir, build_missing=False)
+    assert a["time"][-1] == pytest.approx(t_stop)
+    for s in [*STATES, *(f"u_f_{i}" for i in range(1, 7))]:
+        np.testing.assert_array_equal(a[f"plant.{s}"], b[f"plant.{s}"], err_msg=s)
+    for i in range(1, 7):
+        assert not a[f"plant.b_{i}"].any() and not b[f"plant.b_{i}"].any()
+    n = len(a)
+    assert np.abs(paper_run["plant.z"][:n] - a["plant.z"]).max() > 1e-3
+
+
+def test_every_output_is_recorded_by_default(paper_run, fmu_dir):
+    """The master records every output of both FMUs when no record list is given (the
+    benchmark's "all outputs" row): 24 of the plant and 45 of the controller, 69 in all."""
+    outputs = {spec.model_name: [v.name for v in read_model_description(str(fmu_path(spec, fmu_dir))).modelVariables
+                                 if v.causality == "output"] for spec in (PLANT, CONTROLLER)}
+    assert {k: len(v) for k, v in outputs.items()} == {PLANT.model_name: 24, CONTROLLER.model_name: 45}
+    names = [n for n in paper_run.dtype.names if n != "time"]
+    assert sorted(names) == sorted([f"plant.{n}" for n in outputs[PLANT.model_name]]
+                                   + [f"controller.{n}" for n in outputs[CONTROLLER.model_name]])
+    assert len(names) == 69
 
 
 @pytest.mark.parametrize("comp, name, value, pattern", [
