@@ -123,4 +123,6 @@ def test_gauss_seidel_differs_from_jacobi_after_the_first_step(ssp_file, ours):
     # delay): a different discrete-time system. Measured over 0.5 s: 0.25 rad in phi, 1 cm in z.
     first = min(int(np.argmax(gs[n] != ours[n])) or len(gs) for n in PLANT)
     assert 1 < first < len(gs)
-    assert _max_diff(gs, ours) > 1e-3
+    # the README's "0.25 rad in phi and 1 cm in position" (measured 0.252 rad, 0.97 cm)
+    assert 0.2 < float(np.max(np.abs(gs["plant.phi"] - ours["plant.phi"]))) < 0.3
+    assert 0.005 < max(float(np.max(np.abs(gs[f"plant.{p}"] - ours[f"plant.{p}"]))) for p in "zxy") < 0.02
