@@ -99,7 +99,7 @@ def test_golden_files_are_the_documented_runs():
     assert (GOLDEN / "make_golden.py").is_file()
     for meta in META["runs"].values():
         with np.load(GOLDEN / meta["file"]) as z:
-            assert {k: list(z[k].shape) for k in z.files} == meta.get("arrays", {k: list(z[k].shape) for k in z.files})
+            assert {k: list(z[k].shape) for k in z.files} == meta["arrays"]
             for k in z.files:
                 assert z[k].dtype in (np.float64, np.bool_), k
                 assert np.all(np.isfinite(z[k])), k
