@@ -18,7 +18,7 @@ import dataclasses
 import numpy as np
 from pythonfmu import Fmi2Slave
 
-from fmu_common.errors import check_finite_inputs, guarded
+from fmu_common.errors import STEP, FmiGuard, check_finite_inputs
 from fmu_common.state import FmuStateMixin, array_to_plain, dataclass_from_plain, dataclass_to_plain
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import FastRealAccess, Var, register_variables
@@ -119,7 +119,7 @@ OUTPUTS = (
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
 
-class EventTriggeredControllerAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
+class EventTriggeredControllerAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
     """Adaptive finite-time command-filtered backstepping with fuzzy approximation and
     relative-threshold event-triggered transmission, eqs. (4)-(28)."""
 
@@ -146,7 +146,7 @@ class EventTriggeredControllerAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
         return {"params": dataclass_to_plain(c.p), "X": array_to_plain(c.X), "u_a": array_to_plain(c.u_a),
                 "transmissions": array_to_plain(c.transmissions), "initialized": bool(c.initialized),
                 "time": float(self._time), "out": _output_to_plain(self._out),
-                "failure": getattr(self, "_failure", None)}
+                "failure": self._failure, "phase": self._phase}
 
     def _state_restore(self, s: dict):
         core = Controller(dataclass_from_plain(ControllerParameters, s["params"]))
@@ -162,9 +162,9 @@ class EventTriggeredControllerAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
             self._time = float(s["time"])
             self._out = out
             self._failure = s["failure"]
+            self._phase = s.get("phase", STEP)
         return install
 
-    @guarded
     def exit_initialization_mode(self):
         params = _collect_parameters(self)  # raises ValueError naming the parameter
         self._core = Controller(params)
@@ -187,10 +187,8 @@ class EventTriggeredControllerAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
             out = self._out = self._core.evaluate(self._time, eta, eta_dot, ref, ref_dot)
         return out
 
-    @guarded
     def do_step(self, current_time, step_size):
-        # checked here, not in the getters: an exception in a getter would crash pythonfmu
-        # (fmu_common/errors.py); a non-finite input only makes the outputs nan until then
+        # the setters refuse a non-finite input already; this covers inputs restored with a state
         check_finite_inputs(self, _INPUT_NAMES, current_time)
         # the cached output was computed at self._time with the current inputs; the master's
         # t_k = t0 + k*h and our t + h may differ in the last bit, which is no new sample

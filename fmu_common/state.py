@@ -9,9 +9,13 @@ How pythonfmu 0.7's C++ layer calls a slave (PySlaveInstance.cpp):
   on the *class* (a staticmethod), once for the size and once more for the bytes, so it must be
   deterministic;
 - fmi2DeSerializeFMUstate: ``SlaveClass._fmu_state_from_bytes(bytes)``.
-Any Python exception in these makes pythonfmu release the slave's objects twice (see errors.py),
-so every method here catches everything and reports it by logging with status error (the host
-sees the message; orchestration.fmi.fmuinstance turns a logged error into FmuError).
+What a host sees on a bad state: fmi2GetFMUstate and fmi2SetFMUstate are entry points of
+fmu_common.errors.FmiGuard (a mixin every adapter with this one must also have), so a refused
+state raises and the host gets fmi2Fatal with the reason, and the slave is left unchanged (the
+state is checked and the restored objects are built before anything is installed). The two
+class-level calls (the (de)serialization) have no instance whose references pythonfmu's
+exception handler would release and FmiGuard could give back, so they never raise: bytes that
+are no state of ours deserialize to an "error" state, which fmi2SetFMUstate then refuses.
 
 A state is a plain JSON-safe dict (so serialization is json and exact: floats are written with
 repr, which round-trips every double; NaN and inf use Python's json extension):
@@ -26,8 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-
-from pythonfmu.enums import Fmi2Status
 
 STATE_FORMAT = "quadfmu-fmustate-1"
 
@@ -52,34 +54,24 @@ class FmuStateMixin:
         return {v.attr: d[v.attr] for v in self.VARIABLES if v.attr in d}
 
     def _get_fmu_state(self):
-        try:
-            return {"format": STATE_FORMAT, "kind": self.STATE_KIND,
-                    "variables": _plain(self._state_variables()),
-                    "internal": _plain(self._state_snapshot())}
-        except Exception as e:  # noqa: BLE001 - nothing may reach pythonfmu
-            msg = f"fmi2GetFMUstate: {type(e).__name__}: {e}"
-            _log_error(self, msg)
-            return {"format": STATE_FORMAT, "kind": self.STATE_KIND, "error": msg}
+        return {"format": STATE_FORMAT, "kind": self.STATE_KIND,
+                "variables": _plain(self._state_variables()),
+                "internal": _plain(self._state_snapshot())}
 
     def _set_fmu_state(self, state):
-        try:
-            problem = _check(state, self.STATE_KIND)
-            if problem is None:
-                variables = state["variables"]
-                known = {v.attr for v in self.VARIABLES}
-                unknown = sorted(set(variables) - known)
-                if unknown:
-                    problem = f"the state has variables this FMU does not know: {', '.join(unknown[:5])}"
-            if problem is not None:
-                _log_error(self, f"fmi2SetFMUstate refused the state: {problem}")
-                return None
-            install = self._state_restore(_plain(state["internal"]))  # copies; may raise
-            for attr, value in variables.items():
-                setattr(self, attr, value)  # not through the setters: no dirty-marking
-            install()
-        except Exception as e:  # noqa: BLE001
-            _log_error(self, f"fmi2SetFMUstate: {type(e).__name__}: {e}")
-        return None
+        problem = _check(state, self.STATE_KIND)
+        if problem is None:
+            variables = state["variables"]
+            known = {v.attr for v in self.VARIABLES}
+            unknown = sorted(set(variables) - known)
+            if unknown:
+                problem = f"the state has variables this FMU does not know: {', '.join(unknown[:5])}"
+        if problem is not None:
+            raise ValueError(f"fmi2SetFMUstate refused the state: {problem}")
+        install = self._state_restore(_plain(state["internal"]))  # copies; raises if malformed
+        for attr, value in variables.items():
+            setattr(self, attr, value)  # not through the setters: no dirty-marking
+        install()
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
@@ -112,13 +104,6 @@ def _check(state, kind):
     if not isinstance(state.get("variables"), dict) or not isinstance(state.get("internal"), dict):
         return "malformed (variables/internal missing)"
     return None
-
-
-def _log_error(slave, msg: str) -> None:
-    try:
-        slave.log(msg, Fmi2Status.error)
-    except Exception:  # noqa: BLE001
-        pass
 
 
 def _plain(obj):

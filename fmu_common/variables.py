@@ -142,7 +142,8 @@ def register_variables(slave, table: Optional[Iterable[Var]] = None, *,
                        on_input_set: Optional[Callable[[str], None]] = None) -> None:
     """Register every Var of `table` (default: ``slave.VARIABLES``) on a pythonfmu slave.
 
-    The getter/setter are bound to ``slave.<var.attr>``; a missing attribute is
+    The getter/setter are bound to ``slave.<var.attr>`` (only parameters and inputs get a
+    setter: fmi2Set<Type> of anything else is refused); a missing attribute is
     created from ``var.start`` (or the type's zero) so the FMU can always be
     described. `on_input_set(name)` is called after an input or a tunable
     parameter has been written -- an adapter with direct feedthrough uses it
@@ -172,13 +173,16 @@ def register_variables(slave, table: Optional[Iterable[Var]] = None, *,
         )
         if var.initial is not None:
             kwargs["initial"] = Fmi2Initial[var.initial]
-        if var.variability != "constant":
+        settable = var.causality in ("parameter", "input") and var.variability != "constant"
+        if settable:
             notify = on_input_set if (var.causality == "input" or (
                 var.causality == "parameter" and var.variability == "tunable")) else None
             kwargs["setter"] = _make_setter(slave, var, _COERCE[var.type], notify)
         # pythonfmu fills `start` itself from the getter where FMI requires it.
         sv = classes[var.type](var.name, **kwargs)
         slave.register_variable(sv)
+        if not settable:  # FMI 2 sets only parameters and inputs; pythonfmu gave it a setattr
+            sv.setter = None
         if var.type == "Real":  # for FastRealAccess
             slave.__dict__.setdefault("_real_getters", {})[sv.value_reference] = sv.getter
             if sv.setter is not None:
@@ -186,25 +190,71 @@ def register_variables(slave, table: Optional[Iterable[Var]] = None, *,
 
 
 class FastRealAccess:
-    """Fmi2Slave mixin: fmi2GetReal / fmi2SetReal through the getters and setters that
-    register_variables filed by value reference, without pythonfmu's per-variable dict walk and
-    isinstance check (its loops were the largest part of the FMI layer's cost in a profile)."""
+    """Fmi2Slave mixin for fmi2Get/Set<Type> by value reference.
+
+    Reals go through the getters and setters that register_variables filed by value reference,
+    without pythonfmu's per-variable dict walk and isinstance check (its loops were the largest
+    part of the FMI layer's cost in a profile). Every type refuses a value reference that names
+    no variable of that type with a LookupError that says what the reference is; under
+    fmu_common.errors.FmiGuard that is fmi2Fatal for the host, not a crash."""
 
     def get_real(self, vrs):
         g = self._real_getters
         try:
             return [float(g[vr]()) for vr in vrs]
         except KeyError as e:
-            raise TypeError(f"Variable with valueReference={e.args[0]} is not of type Real!") from None
+            raise LookupError(describe_vr(self, e.args[0], "Real", "fmi2GetReal")) from None
 
     def set_real(self, vrs, values):
         s = self._real_setters
-        for vr, value in zip(vrs, values):
-            try:
-                setter = s[vr]
-            except KeyError:
-                raise TypeError(f"Variable with valueReference={vr} is not a settable Real!") from None
+        try:
+            setters = [s[vr] for vr in vrs]
+        except KeyError as e:  # checked before any value is set
+            raise LookupError(describe_vr(self, e.args[0], "Real", "fmi2SetReal")) from None
+        for setter, value in zip(setters, values):
             setter(value)
+
+    def _vars_of(self, vrs, type_name: str, call: str, settable: bool = False):
+        out = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if var is None or type(var).__name__ != type_name or (settable and var.setter is None):
+                raise LookupError(describe_vr(self, vr, type_name, call))
+            out.append(var)
+        return out
+
+    def get_integer(self, vrs):
+        return [int(v.getter()) for v in self._vars_of(vrs, "Integer", "fmi2GetInteger")]
+
+    def get_boolean(self, vrs):
+        return [bool(v.getter()) for v in self._vars_of(vrs, "Boolean", "fmi2GetBoolean")]
+
+    def get_string(self, vrs):
+        return [str(v.getter()) for v in self._vars_of(vrs, "String", "fmi2GetString")]
+
+    def set_integer(self, vrs, values):
+        for v, value in zip(self._vars_of(vrs, "Integer", "fmi2SetInteger", True), values):
+            v.setter(value)
+
+    def set_boolean(self, vrs, values):
+        for v, value in zip(self._vars_of(vrs, "Boolean", "fmi2SetBoolean", True), values):
+            v.setter(value)
+
+    def set_string(self, vrs, values):
+        for v, value in zip(self._vars_of(vrs, "String", "fmi2SetString", True), values):
+            v.setter(value)
+
+
+def describe_vr(slave, vr, type_name: str, call: str) -> str:
+    """Why `call` cannot use value reference `vr`: no such variable, another type, or not settable."""
+    var = slave.vars.get(vr) if isinstance(vr, int) else None
+    if var is None:
+        return (f"{call}: valueReference {vr!r} names no variable of this FMU "
+                f"(valid: 0 .. {len(slave.vars) - 1})")
+    actual = type(var).__name__
+    if actual != type_name:
+        return f"{call}: valueReference {vr} is {var.name!r}, of type {actual}, not {type_name}"
+    return f"{call}: {var.name!r} (valueReference {vr}, causality {var.causality.name}) cannot be set"
 
 
 # Factories instead of lambdas in the loop: each closure must capture its own var.
@@ -218,7 +268,16 @@ def _make_getter(slave, attr: str):
 
 def _make_setter(slave, var: Var, coerce, notify):
     attr, name = var.attr, var.name
-    if notify is None:
+    if var.causality == "input" and var.type == "Real":
+        # refused here, at fmi2SetReal, before it reaches the state (fmu_common/errors.py)
+        def setter(value):
+            value = float(value)
+            if not math.isfinite(value):
+                raise ValueError(f"input {name} = {value!r} is not finite (valid: a finite number)")
+            setattr(slave, attr, value)
+            if notify is not None:
+                notify(name)
+    elif notify is None:
         def setter(value):
             setattr(slave, attr, coerce(value))
     else:

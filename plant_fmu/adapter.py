@@ -15,7 +15,7 @@ import math
 
 from pythonfmu import Fmi2Slave
 
-from fmu_common.errors import check_finite_inputs, guarded
+from fmu_common.errors import STEP, FmiGuard, check_finite_inputs
 from fmu_common.state import FmuStateMixin, dataclass_from_plain, dataclass_to_plain
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import FastRealAccess, Var, register_variables
@@ -80,7 +80,7 @@ OUTPUTS = (
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
 
-class QuadrotorPlantAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
+class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
     """Quadrotor with actuator faults (loss of effectiveness, bias) and disturbances, eqs. (1)-(3)."""
 
     description = "Quadrotor UAV with actuator faults and disturbances, eqs. (1)-(3) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"
@@ -125,7 +125,7 @@ class QuadrotorPlantAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
         return {"params": dataclass_to_plain(pl.p), "x": list(pl.x), "t": pl.t,
                 "u_f": list(pl.u_f), "b": list(pl.b), "stale": self._stale,
                 "start_time": getattr(self, "_start_time", None),
-                "failure": getattr(self, "_failure", None)}
+                "failure": self._failure, "phase": self._phase}
 
     def _state_restore(self, s: dict):
         plant = Plant(dataclass_from_plain(PlantParameters, s["params"]))
@@ -145,10 +145,10 @@ class QuadrotorPlantAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
             else:
                 self._start_time = float(s["start_time"])
             self._failure = s["failure"]
+            self._phase = s.get("phase", STEP)
             self._publish_state()
         return install
 
-    @guarded
     def exit_initialization_mode(self):
         params = collect(PlantParameters, self, PARAMETER_DOCS)  # raises ValueError naming the parameter
         self._plant = Plant(params)
@@ -158,7 +158,6 @@ class QuadrotorPlantAdapter(FmuStateMixin, FastRealAccess, Fmi2Slave):
         self._stale = False
         self._publish_state()
 
-    @guarded
     def do_step(self, current_time, step_size):
         check_finite_inputs(self, _INPUT_NAMES, current_time)
         x = self._plant.step(current_time, step_size, self.tau_T, self._torques(), self._virtual())

@@ -1,13 +1,16 @@
 """Adapter tier: the Fmi2Slave subclasses instantiated in-process, without an FMU or fmpy."""
 from __future__ import annotations
 
+import gc
+import logging
 import math
 import re
+import sys
 
 import pytest
-from pythonfmu.enums import Fmi2Status
 
 from controller_fmu.adapter import EventTriggeredControllerAdapter
+from fmu_common.errors import ENTRY_POINTS, REFUSAL_LOGGER, FmiRefusal
 from plant_fmu.adapter import QuadrotorPlantAdapter
 
 
@@ -18,6 +21,10 @@ def _set(slave, name, value):
 
 def _get(slave, name):
     return next(v for v in slave.vars.values() if v.name == name).getter()
+
+
+def _vr(slave, name):
+    return next(v.value_reference for v in slave.vars.values() if v.name == name)
 
 
 def test_plant_adapter_hovers_at_trim_thrust():
@@ -39,12 +46,13 @@ def test_plant_adapter_hovers_at_trim_thrust():
 
 
 def _refused(slave, call, pattern):
-    """The adapter refuses by logging an error and failing every later step (fmu_common/errors.py)."""
-    assert call() is False
-    last = slave.log_queue[-1]
-    assert last.status == Fmi2Status.error
-    assert re.search(pattern, last.msg), last.msg
-    assert slave.do_step(0.0, 0.001) is False
+    """The adapter refuses by raising FmiRefusal (fmi2Fatal for the host, fmu_common/errors.py)
+    with the reason, and every later step refuses, naming the first refusal."""
+    with pytest.raises(FmiRefusal, match=pattern):
+        call()
+    with pytest.raises(FmiRefusal, match="fmi2DoStep after an earlier refusal") as later:
+        slave.do_step(0.0, 0.001)
+    assert re.search(pattern, str(later.value))
 
 
 def test_plant_adapter_refuses_bad_rho_with_its_name():
@@ -53,11 +61,12 @@ def test_plant_adapter_refuses_bad_rho_with_its_name():
     _refused(p, p.exit_initialization_mode, r"rho_2 = 1\.5.*\(0, 1\]")
 
 
-def test_plant_adapter_refuses_non_finite_input():
+def test_plant_adapter_refuses_non_finite_input_when_it_is_set():
     p = QuadrotorPlantAdapter(instance_name="plant")
     p.exit_initialization_mode()
-    _set(p, "tau_psi", math.nan)
-    _refused(p, lambda: p.do_step(0.0, 0.001), "tau_psi = nan")
+    before = _get(p, "tau_psi")
+    _refused(p, lambda: p.set_real([_vr(p, "tau_psi")], [math.nan]), "input tau_psi = nan is not finite")
+    assert _get(p, "tau_psi") == before  # never stored
 
 
 def test_plant_faulted_output_follows_current_input():
@@ -117,8 +126,7 @@ def test_controller_refuses_s1_below_bound():
 
 def test_controller_refuses_non_finite_measurement():
     c = _controller()
-    _set(c, "theta_dot", math.inf)
-    _refused(c, lambda: c.do_step(0.0, 0.001), "theta_dot = inf")
+    _refused(c, lambda: c.set_real([_vr(c, "theta_dot")], [math.inf]), "input theta_dot = inf is not finite")
 
 
 def test_controller_internal_reference_ignores_reference_inputs():
@@ -136,8 +144,104 @@ def test_fast_real_access_matches_pythonfmu_and_rejects_other_types():
     c = _controller()
     reals = [v.value_reference for v in c.vars.values() if type(v).__name__ == "Real"]
     assert c.get_real(reals) == Fmi2Slave.get_real(c, reals)
-    boolean = next(v.value_reference for v in c.vars.values() if v.name == "event_1")
-    with pytest.raises(TypeError, match=f"valueReference={boolean}"):
+    boolean = _vr(c, "event_1")
+    with pytest.raises(FmiRefusal, match=f"valueReference {boolean} is 'event_1', of type Boolean, not Real"):
         c.get_real([boolean])
+    c = _controller()
     c.set_real([c.vars[reals[0]].value_reference], [0.5])
     assert c.get_real([reals[0]]) == [0.5]
+
+
+@pytest.mark.parametrize("adapter", [QuadrotorPlantAdapter, EventTriggeredControllerAdapter])
+def test_every_pythonfmu_entry_point_is_guarded(adapter):
+    """Each slave method pythonfmu 0.7 calls on the instance turns an exception into a refusal."""
+    for name, call in ENTRY_POINTS.items():
+        assert getattr(adapter, name).fmi_call == call, name
+
+
+@pytest.mark.parametrize("call, args, pattern", [
+    ("get_real", ([99999],), r"fmi2GetReal: valueReference 99999 names no variable of this FMU \(valid: 0 \.\. \d+\)"),
+    ("set_real", ([99999], [1.0]), "fmi2SetReal: valueReference 99999 names no variable"),
+    ("get_integer", ([99999],), "fmi2GetInteger: valueReference 99999 names no variable"),
+    ("get_boolean", (["tau_T"],), "fmi2GetBoolean: valueReference \\d+ is 'tau_T', of type Real, not Boolean"),
+    ("get_string", (["mu_1"],), "fmi2GetString: valueReference \\d+ is 'mu_1', of type Real, not String"),
+    ("set_integer", (["n_tx_1"], [3]), r"fmi2SetInteger: 'n_tx_1' \(valueReference \d+, causality output\) cannot be set"),
+    ("set_real", (["tau_T"], [1.0]), r"fmi2SetReal: 'tau_T' \(valueReference \d+, causality output\) cannot be set"),
+    ("set_boolean", (["event_1"], [True]), "causality output\\) cannot be set"),
+    ("set_string", ([99999], ["x"]), "fmi2SetString: valueReference 99999 names no variable"),
+])
+def test_bad_value_reference_is_refused_with_what_it_is(call, args, pattern):
+    c = _controller()
+    vrs = [_vr(c, v) if isinstance(v, str) else v for v in args[0]]
+    tau_T = _get(c, "tau_T")
+    _refused(c, lambda: getattr(c, call)(vrs, *args[1:]), pattern)
+    assert _get(c, "tau_T") == tau_T
+
+
+@pytest.mark.parametrize("t, h, pattern", [
+    (0.0, -1e-3, r"communicationStepSize = -0\.001 is outside the valid range \(0, inf\)"),
+    (0.0, 0.0, r"communicationStepSize = 0\.0 is outside"),
+    (0.0, math.nan, r"communicationStepSize = nan is outside"),
+    (0.0, math.inf, r"communicationStepSize = inf is outside"),
+    (math.nan, 1e-3, r"currentCommunicationPoint = nan is not finite"),
+])
+@pytest.mark.parametrize("adapter", [QuadrotorPlantAdapter, EventTriggeredControllerAdapter])
+def test_bad_step_is_refused(adapter, t, h, pattern):
+    slave = adapter(instance_name="s")
+    slave.exit_initialization_mode()
+    _refused(slave, lambda: slave.do_step(t, h), pattern)
+
+
+@pytest.mark.parametrize("adapter", [QuadrotorPlantAdapter, EventTriggeredControllerAdapter])
+def test_lifecycle_is_checked(adapter):
+    """fmi2DoStep only between fmi2ExitInitializationMode and fmi2Terminate; exit only once."""
+    early = adapter(instance_name="s")
+    _refused(early, lambda: early.do_step(0.0, 1e-3), "fmi2DoStep in the instantiated phase")
+    twice = adapter(instance_name="s")
+    twice.enter_initialization_mode()
+    twice.exit_initialization_mode()
+    assert twice.do_step(0.0, 1e-3) is True
+    _refused(twice, twice.exit_initialization_mode, "fmi2ExitInitializationMode in the step phase")
+    late = adapter(instance_name="s")
+    late.exit_initialization_mode()
+    late.terminate()
+    _refused(late, lambda: late.do_step(0.0, 1e-3), "fmi2DoStep in the terminated phase")
+
+
+def test_refused_state_leaves_the_slave_as_it_was():
+    c = _controller()
+    c.do_step(0.0, 1e-3)
+    before = c._get_fmu_state()
+    foreign = {**before, "kind": "quadfmu.QuadrotorPlant"}
+    with pytest.raises(FmiRefusal, match="a state of 'quadfmu.QuadrotorPlant', not of 'quadfmu.EventTriggeredController'"):
+        c._set_fmu_state(foreign)
+    after = c._get_fmu_state()
+    assert after["internal"] == {**before["internal"], "failure": after["internal"]["failure"]}
+    assert after["variables"] == before["variables"]
+    # a state taken before the refusal brings the instance back (failure and phase included)
+    c._set_fmu_state(before)
+    assert c.do_step(1e-3, 1e-3) is True
+
+
+def test_refusal_gives_back_the_references_pythonfmu_releases(monkeypatch):
+    """pythonfmu 0.7 releases the class, the slave and its log queue once per exception
+    (fmu_common/errors.py); the refusal adds exactly one reference to each, nothing else."""
+    # pytest's log capture keeps references of its own (counted without it: one per refusal)
+    monkeypatch.setattr(logging.getLogger(REFUSAL_LOGGER), "disabled", True)
+    c = _controller()
+    objs = (type(c), c, c.log_queue)
+    gc.collect()
+    before = [sys.getrefcount(o) for o in objs]
+    with pytest.raises(FmiRefusal):
+        c.get_real([99999])
+    gc.collect()  # the exception's traceback cycle holds the slave until then
+    assert [sys.getrefcount(o) for o in objs] == [n + 1 for n in before]
+    c.log("queued before the refusal")
+    try:
+        c.do_step(0.0, -1.0)
+    except FmiRefusal as e:  # not pytest.raises: its ExceptionInfo would keep the traceback alive
+        text = str(e)
+    gc.collect()
+    assert [sys.getrefcount(o) for o in objs] == [n + 2 for n in before]
+    # what was queued travels in the exception text (pythonfmu's flush would lose the exception)
+    assert text.splitlines()[0] == "queued before the refusal" and c.log_queue == []

@@ -224,3 +224,138 @@ def test_is_stale_after_edit(toys):
         core.write_text(original)
     assert not is_stale(fmu, [pkg, FMU_COMMON])
     assert is_stale(fmu.with_name("missing.fmu"), [pkg, FMU_COMMON])
+
+
+# --------------------------------------------------------------------------------------------
+# What pythonfmu 0.7's C++ layer does with an exception, and how fmu_common.errors.FmiGuard
+# keeps the host alive (read in PySlaveInstance.cpp: handle_py_exception -> cleanPyObject()
+# releases pClass_, pInstance_ and pMessages_ once more than pythonfmu took).
+
+GUARDED_ADAPTER = '''
+from pythonfmu import Fmi2Slave
+from fmu_common import Var, register_variables
+from fmu_common.errors import FmiGuard
+from fmu_common.variables import FastRealAccess
+
+
+class GuardedToy(FmiGuard, FastRealAccess, Fmi2Slave):
+    VARIABLES = [
+        Var("mode", "parameter", "fixed", None, "0 ok, 1 raise in init", start=0, type="Integer"),
+        Var("u", "input", "continuous", "N", "input force", start=0.0),
+        Var("x", "output", "continuous", "m", "integral of u"),
+    ]
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        register_variables(self, self.VARIABLES)
+
+    def exit_initialization_mode(self):
+        if self.mode == 1:
+            raise ValueError("mode = 1 is refused")
+
+    def do_step(self, t, dt):
+        self.x += self.u * dt
+        return True
+'''
+
+
+@pytest.fixture(scope="module")
+def guarded(tmp_path_factory):
+    root = tmp_path_factory.mktemp("guarded")
+    pkg = root / "guardpkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "adapter.py").write_text(textwrap.dedent(GUARDED_ADAPTER))
+    return build_fmu(model_name="GuardedToy", adapter="guardpkg.adapter:GuardedToy",
+                     packages=[pkg, FMU_COMMON], dest_dir=root / "out", description="guarded toy")
+
+
+def _raw_instance(fmu, name):
+    """A plain fmpy FMU2Slave (logging on) and the slave object it runs, found by instance name."""
+    import gc
+
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    from orchestration.fmi.fmuinstance import pythonfmu_host_hygiene
+
+    md = read_model_description(str(fmu))
+    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    with pythonfmu_host_hygiene([md.coSimulation.modelIdentifier]):
+        f.instantiate(loggingOn=True)
+    slave = next(o for o in gc.get_objects()
+                 if getattr(o, "instance_name", None) == name and hasattr(o, "log_queue"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return f, slave, vr
+
+
+def _counts(objs):
+    import gc
+    gc.collect()
+    return [sys.getrefcount(o) for o in objs]
+
+
+def test_pythonfmu_releases_once_more_per_exception(toys):
+    """The C++ behaviour FmiGuard compensates: an unguarded slave that raises loses one
+    reference of its class, itself and its log queue (given back here by hand, or this test
+    process would crash later)."""
+    import ctypes
+
+    from fmpy.fmi1 import FMICallException
+    f, slave, vr = _raw_instance(toys["A"][1], "unguarded")
+    objs = (type(slave), slave, slave.log_queue)
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.setInteger([vr["mode"]], [1])
+    before = _counts(objs)
+    with pytest.raises(FMICallException) as info:
+        f.exitInitializationMode()
+    after = _counts(objs)
+    for o in objs:  # repair before anything else can free them
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(o))
+    assert info.value.status == 4
+    assert after == [n - 1 for n in before]
+
+
+def test_guarded_refusal_is_fatal_balanced_and_survives_the_host_going_on(guarded, monkeypatch):
+    """With FmiGuard: fmi2Fatal, no reference lost; the instance still answers (a careless
+    host), and fmi2FreeInstance then releases exactly pythonfmu's own reference of each."""
+    import logging
+
+    from fmpy.fmi1 import FMICallException
+
+    from fmu_common.errors import REFUSAL_LOGGER
+    # pytest's log capture keeps references of its own (without it the counts balance too)
+    monkeypatch.setattr(logging.getLogger(REFUSAL_LOGGER), "disabled", True)
+    f, slave, vr = _raw_instance(guarded, "guarded")
+    objs = (type(slave), slave, slave.log_queue)
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.setInteger([vr["mode"]], [1])
+    before = _counts(objs)
+    with pytest.raises(FMICallException) as info:
+        f.exitInitializationMode()
+    assert info.value.status == 4
+    assert _counts(objs) == before
+    for call in (lambda: f.getReal([99999]), lambda: f.doStep(0.0, 0.1), lambda: f.setReal([vr["u"]], [float("nan")])):
+        with pytest.raises(FMICallException) as info:
+            call()
+        assert info.value.status == 4
+    assert _counts(objs) == before
+    f.terminate()
+    f.freeInstance()
+    assert _counts(objs) == [n - 1 for n in before]
+
+
+def test_guarded_refusal_reaches_fmu_instance_with_its_reason(guarded):
+    with FmuInstance(guarded, "guarded_msg") as inst:
+        inst.instantiate()
+        inst.setup(0.0)
+        inst.set_parameters({"mode": 1})
+        inst.enter_init()
+        with pytest.raises(FmuError) as info:
+            inst.exit_init()
+    e = info.value
+    assert e.status == 4 and e.fmu_message == "ValueError: mode = 1 is refused"
+    assert str(e).endswith("(status fatal): ValueError: mode = 1 is refused")

@@ -154,14 +154,20 @@ def test_serialized_state_restores_in_fresh_instances(loop, fmu_dir):
 
 
 def test_foreign_or_corrupt_state_is_refused_without_harm(loop):
+    """fmi2SetFMUstate of a state that is not this FMU's returns fmi2Fatal (pythonfmu 0.7 has no
+    fmi2Error, fmu_common/errors.py) with the reason, leaves the slave as it was, and the refusal
+    sticks: the next fmi2DoStep refuses, naming it."""
     plant_blob = loop.p.serialize_state(loop.p.get_state())
     before = loop.read()
-    with pytest.raises(FmuError, match="a state of 'quadfmu.QuadrotorPlant'"):
+    with pytest.raises(FmuError, match="a state of 'quadfmu.QuadrotorPlant'") as foreign:
         loop.c.set_state(loop.c.deserialize_state(plant_blob))
-    with pytest.raises(FmuError, match="DeSerializeFMUstate: JSONDecodeError"):
+    with pytest.raises(FmuError, match="DeSerializeFMUstate: JSONDecodeError") as corrupt:
         loop.p.set_state(loop.p.deserialize_state(b"\x00not json"))
-    assert loop.read() == before  # nothing changed
-    loop.step(10)  # and both instances still run
+    assert foreign.value.status == corrupt.value.status == 4
+    assert loop.read() == before  # nothing changed (read although FMI allows no call after fatal)
+    for inst in (loop.c, loop.p):
+        with pytest.raises(FmuError, match="fmi2DoStep after an earlier refusal .*fmi2SetFMUstate"):
+            inst.do_step(loop.k * H, H)
     with pytest.raises(ValueError, match="does not belong"):
         loop.c.set_state(loop.p.get_state())
 
