@@ -65,6 +65,11 @@ from fmpy.fmi1 import printLogMessage
 
 _STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 _FMU_LOG = logging.getLogger("quadfmu.fmu")  # every message an FMU logs, at DEBUG (quadfmu --verbose)
+# Our FMUs also write each refusal to this Python logger, for hosts that run with FMI logging off
+# (fmu_common/errors.py, REFUSAL_LOGGER); FmuInstance reads the FMI log, so it keeps them quiet.
+_REFUSALS = logging.getLogger("quadfmu.fmu_refusal")
+_REFUSALS.addHandler(logging.NullHandler())
+_REFUSALS.propagate = False
 
 
 def _status_label(status: Optional[int]) -> str:
@@ -233,8 +238,8 @@ class FmuInstance:
             result = fn(*args)
         except FMICallException as e:
             raise self._fail(function, e.status, n) from None
-        # Our adapters refuse bad parameters by logging an error (they cannot raise safely:
-        # fmu_common/errors.py); a call that logged an error has failed whatever it returned.
+        # Our adapters refuse with fmi2Fatal (fmu_common/errors.py); an FMU that only logs an
+        # error has failed all the same, whatever the call returned.
         if any(status >= 3 for status, _, _ in self.messages[n:]):
             raise self._fail(function, 3, n)
         return result
