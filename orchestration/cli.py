@@ -5,48 +5,50 @@ Each subcommand is a library function (set_defaults(func=...)), in the manner of
 from __future__ import annotations
 
 import argparse
+import gc
 import json
+import logging
+import math
 import sys
 import time
 from dataclasses import replace
 from pathlib import Path
 
+from . import __version__
 from .fmi.build import DEFAULT_FMU_DIR, build
 from .fmi.fmubuild import validate
 from .fmi.fmuinstance import FmuError
-from .fmi.master import SimulationError
+from .fmi.master import Interrupted, SimulationError
 from .study.scenario import (PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, STEP, STOP_TIME, T_SETTLE, Scenario,
                        parse_overrides, run_closed_loop)
 
 CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
+# exit codes: 1 a run failed or an FMU is invalid, 2 bad input, 130 interrupted (128 + SIGINT)
+EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
+
+log = logging.getLogger(__name__)
 
 
 class Progress:
-    """A one-line progress indicator on stderr (only when it is a terminal, or every 10 %)."""
+    """Progress of a run as INFO log lines, one every 10 % of the steps."""
 
     def __init__(self, label: str, *, quiet: bool = False):
         self.label, self.quiet = label, quiet
-        self.tty = sys.stderr.isatty()
         self.last = -1
         self.t0 = time.perf_counter()
 
     def __call__(self, done: int, total: int) -> None:
-        if self.quiet:
-            return
         pct = 100 * done // total
-        step = 1 if self.tty else 10
-        if pct // step == self.last // step and done != total:
+        if self.quiet or (pct // 10 == self.last // 10 and done != total):
             return
         self.last = pct
         el = time.perf_counter() - self.t0
         eta = el / done * (total - done) if done else 0.0
-        end = "\r" if self.tty and done != total else "\n"
-        print(f"  {self.label}: {pct:3d}% ({done}/{total} steps, {el:5.1f} s, ~{eta:4.1f} s left)",
-              end=end, file=sys.stderr, flush=True)
+        log.info("  %s: %3d%% (%d/%d steps, %5.1f s, ~%4.1f s left)", self.label, pct, done, total, el, eta)
 
 
 def cmd_build(args) -> int:
-    paths = build(args.fmu_dir, force=args.force, log=print)
+    paths = build(args.fmu_dir, force=args.force)
     for name, path in paths.items():
         problems = validate(path)
         print(f"{path}: {'valid' if not problems else 'INVALID'}")
@@ -69,33 +71,40 @@ def _scenario_from(args) -> Scenario:
 
 def cmd_simulate(args) -> int:
     from .study.plots import save_all
-    from .study.results import summary, write_csv
+    from .study.results import summary, write_csv, write_text_atomic
 
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
     base = _scenario_from(args)
-    build(args.fmu_dir, log=None if args.quiet else print)
+    build(args.fmu_dir)
     modes = ("event", "time") if args.trigger == "both" else (args.trigger,)
-    results, failed = {}, False
+    results, failed = {}, {}
     for mode in modes:
         sc = replace(base, controller={**base.controller, "trigger": mode})
         name = "result.csv" if mode == modes[0] else f"result_{mode}_triggered.csv"
+        partial = out_dir / name.replace(".csv", "_partial.csv")
+        for stale in (out_dir / name, partial):  # a folder never mixes the files of two runs
+            stale.unlink(missing_ok=True)
         t0 = time.perf_counter()
         try:
             res = run_closed_loop(sc, fmu_dir=args.fmu_dir, build_missing=False,
                                   progress=Progress(f"{mode}-triggered", quiet=args.quiet))
-        except SimulationError as e:
-            partial = out_dir / name.replace(".csv", "_partial.csv")
+        except Interrupted as e:  # Ctrl-C: keep what was recorded, run nothing more
             write_csv(e.result, partial)
-            print(f"error: {mode}-triggered run stopped at t = {e.time:g} s: {e}", file=sys.stderr)
-            print(f"       the {len(e.result)} rows recorded before the failure are in {partial}", file=sys.stderr)
-            failed = True
+            log.error("%s-triggered run %s; the rows recorded are in %s", mode, e, partial)
+            return EXIT_INTERRUPTED
+        except SimulationError as e:  # this mode failed; the other one still runs
+            write_csv(e.result, partial)
+            log.error("%s-triggered run stopped at t = %g s: %s; the %d rows recorded before the failure "
+                      "are in %s", mode, e.time, e, len(e.result), partial)
+            failed[mode] = str(e)
             continue
         wall = time.perf_counter() - t0
         write_csv(res, out_dir / name)
         results[mode] = (res, wall, name)
     if not results:
-        return 1
+        log.error("no run finished: %s", ", ".join(f"{m}-triggered failed" for m in failed))
+        return EXIT_FAILED
 
     t_settle = settle_time(base.t_stop)
     report = {"scenario": {"t_stop": base.t_stop, "h": base.h, "plant": base.plant_parameters(),
@@ -106,9 +115,11 @@ def cmd_simulate(args) -> int:
         # metrics cover the samples of [0, t_stop), as Table 2's 4000 = 20 s / 5 ms
         report[mode] = summary(res[:-1], t_settle=t_settle,
                                extra={"wall_time_s": round(wall, 3), "csv": name})
-    (out_dir / "summary.json").write_text(json.dumps(report, indent=2))
+    if failed:
+        report["failed"] = failed
+    write_text_atomic(out_dir / "summary.json", json.dumps(report, indent=2))
 
-    first = results[modes[0]][0]
+    first = next(iter(results.values()))[0]  # the first mode that finished
     tt = results.get("time")
     figures = [] if args.no_plots else save_all(
         first[:-1], out_dir, t_settle=t_settle,
@@ -116,7 +127,12 @@ def cmd_simulate(args) -> int:
     print(_table(results, base))
     print(f"wrote {out_dir / 'summary.json'}, " + ", ".join(str(out_dir / r[2]) for r in results.values())
           + (f" and {len(figures)} figures" if figures else ""))
-    return 1 if failed else 0
+    if failed:
+        log.error("the %s run failed (above); the table shows the %s run only",
+                  " and ".join(f"{m}-triggered" for m in failed),
+                  " and ".join(f"{m}-triggered" for m in results))
+        return EXIT_FAILED
+    return 0
 
 
 def settle_time(t_stop: float) -> float:
@@ -206,7 +222,7 @@ def cmd_campaign(args) -> int:
     from .campaign.spec import load_spec
 
     spec = load_spec(args.spec)
-    out = Path(args.output or Path("campaigns_out") / spec.name)
+    out = Path(folder(args.output or str(Path("campaigns_out") / spec.name), option="--output/-o"))
     rows = run_campaign(spec, out, fmu_dir=args.fmu_dir, scheduler=args.scheduler, n_workers=args.workers,
                         quiet=args.quiet, max_cases=args.max_cases)
     report = summarise(spec, rows, out)
@@ -235,9 +251,50 @@ def _study_table(out) -> str:
                         + [(f"e_{c}", f"err {c}", "{:.3g}") for c in CHANNELS] + [("status", "status")])
 
 
+# ---------------------------------------------------------------- argument types: the value,
+# the option (argparse adds it) and the valid range in every message
+
+def folder(text: str, *, option: str | None = None) -> str:
+    """A folder that exists or can be created (not an existing file)."""
+    p = Path(text)
+    bad = next((q for q in (p, *p.parents) if q.exists() and not q.is_dir()), None)
+    if bad is not None:
+        msg = (f"{text!r} exists and is not a folder" if bad == p else
+               f"{text!r}: its parent {str(bad)!r} exists and is not a folder")
+        msg += "; give a folder, new or existing"
+        raise (argparse.ArgumentTypeError(msg) if option is None else ValueError(f"{option}: {msg}"))
+    return text
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number; valid range (0, inf)") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the valid range (0, inf)")
+    return value
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; valid range 1, 2, 3, ...") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the valid range 1, 2, 3, ...")
+    return value
+
+
 def make_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="quadfmu", description=__doc__.splitlines()[0])
-    p.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="folder of the built FMUs (default: fmus)")
+    p = argparse.ArgumentParser(prog="quadfmu", description=__doc__.splitlines()[0],
+                                epilog="exit codes: 0 done, 1 a run failed or an FMU is invalid, 2 bad input, "
+                                       "130 interrupted (Ctrl-C; a second Ctrl-C kills at once)")
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    p.add_argument("--fmu-dir", type=folder, default=str(DEFAULT_FMU_DIR),
+                   help="folder of the built FMUs (default: fmus)")
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="debug messages, including every message the FMUs log")
     sub = p.add_subparsers(dest="command", required=True)
 
     b = sub.add_parser("build", help="build and validate both FMUs")
@@ -245,8 +302,8 @@ def make_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=cmd_build)
 
     s = sub.add_parser("simulate", help="run the paper's scenario (Sect. 5) through the FMUs")
-    s.add_argument("--stop-time", type=float, default=STOP_TIME, help="s (default: %(default)s)")
-    s.add_argument("--step", type=float, default=STEP, help="communication step, s (default: %(default)s)")
+    s.add_argument("--stop-time", type=positive_float, default=STOP_TIME, help="s (default: %(default)s)")
+    s.add_argument("--step", type=positive_float, default=STEP, help="communication step, s (default: %(default)s)")
     s.add_argument("--trigger", choices=("both", "event", "time"), default="both",
                    help="transmission mode(s) to run (default: both, for Table 2)")
     s.add_argument("--scheme", choices=("FTCFB", "CFB", "DSC"), help="controller variant (default FTCFB)")
@@ -255,16 +312,16 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--coupling", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
     s.add_argument("--set", action="append", metavar="COMP.NAME=VALUE",
                    help="FMU parameter override, e.g. --set controller.mu_1=0.3 --set plant.rho_4=0.6")
-    s.add_argument("--output", "-o", default="results", help="output folder (default: %(default)s)")
+    s.add_argument("--output", "-o", type=folder, default="results", help="output folder (default: %(default)s)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress output")
     s.set_defaults(func=cmd_simulate)
 
     r = sub.add_parser("reproduce", help="the paper's study: every scheme and trigger, figures, tables, REPORT.md")
-    r.add_argument("--output", "-o", default="reproduction", help="output folder (default: %(default)s)")
-    r.add_argument("--stop-time", type=float, default=STOP_TIME, help="s (default: %(default)s)")
-    r.add_argument("--step", type=float, default=STEP, help="communication step, s (default: %(default)s)")
-    r.add_argument("--workers", type=int, default=2, help="worker processes (default: %(default)s)")
+    r.add_argument("--output", "-o", type=folder, default="reproduction", help="output folder (default: %(default)s)")
+    r.add_argument("--stop-time", type=positive_float, default=STOP_TIME, help="s (default: %(default)s)")
+    r.add_argument("--step", type=positive_float, default=STEP, help="communication step, s (default: %(default)s)")
+    r.add_argument("--workers", type=positive_int, default=2, help="worker processes (default: %(default)s)")
     r.add_argument("--schemes", nargs="+", default=["FTCFB,CFB,DSC"],
                    help="schemes, comma- or space-separated (default: FTCFB,CFB,DSC)")
     r.add_argument("--triggers", nargs="+", default=["event,time"],
@@ -276,10 +333,10 @@ def make_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("campaign", help="a fault campaign (TOML spec) through the FMUs on dask.distributed")
     c.add_argument("spec", help="campaign spec, e.g. campaigns/rho_severity.toml")
-    c.add_argument("--output", "-o", help="results folder (default: campaigns_out/NAME)")
+    c.add_argument("--output", "-o", type=folder, help="results folder (default: campaigns_out/NAME)")
     c.add_argument("--scheduler", help="existing dask scheduler, e.g. tcp://HOST:8786 (default: a local cluster)")
-    c.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
-    c.add_argument("--max-cases", type=int, help="run at most this many new cases (resume later)")
+    c.add_argument("--workers", type=positive_int, help="local worker processes (default: one per core)")
+    c.add_argument("--max-cases", type=positive_int, help="run at most this many new cases (resume later)")
     c.add_argument("--quiet", action="store_true", help="no progress output")
     c.set_defaults(func=cmd_campaign)
 
@@ -293,19 +350,69 @@ def make_parser() -> argparse.ArgumentParser:
     k.add_argument("--step", type=float, default=STEP)
     k.add_argument("--repeat", type=int, default=3)
     k.set_defaults(func=cmd_bench)
+
+    for sp in {id(v): v for v in sub.choices.values()}.values():
+        # -v also after the subcommand; SUPPRESS keeps a subcommand from resetting the global one
+        sp.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     return p
+
+
+class _Formatter(logging.Formatter):
+    """'error: ...' / 'warning: ...' for problems, the bare message for progress; with
+    --verbose, the logger's name too (quadfmu.fmu: what an FMU logged)."""
+
+    def __init__(self, verbose: bool):
+        super().__init__("%(name)s: %(message)s" if verbose else "%(message)s")
+
+    def format(self, record):
+        text = super().format(record)
+        return f"{record.levelname.lower()}: {text}" if record.levelno >= logging.WARNING else text
+
+
+_LOGGERS = ("orchestration", "quadfmu")  # this package's modules, and the FMUs' log (quadfmu.fmu)
+
+
+def configure_logging(*, verbose: bool = False, quiet: bool = False) -> None:
+    """Diagnostics and progress to stderr (results stay on stdout): INFO, WARNING with
+    --quiet, DEBUG with --verbose. Calling it again replaces the handler it installed."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_Formatter(verbose))
+    handler.quadfmu = True
+    level = logging.DEBUG if verbose else logging.WARNING if quiet else logging.INFO
+    for name in _LOGGERS:
+        lg = logging.getLogger(name)
+        for h in [h for h in lg.handlers if getattr(h, "quadfmu", False)]:
+            lg.removeHandler(h)
+        lg.addHandler(handler)
+        lg.setLevel(level)
 
 
 def main(argv=None) -> int:
     args = make_parser().parse_args(argv)
+    configure_logging(verbose=args.verbose, quiet=getattr(args, "quiet", False))
+    code = _run_command(args)
+    if code == EXIT_INTERRUPTED:
+        # After FMUs ran, the interpreter's final garbage collection takes about 0.5 s (0.08 s
+        # with the heap frozen, measured); an interrupted command should stop at once.
+        gc.freeze()
+    return code
+
+
+def _run_command(args) -> int:
     try:
         return args.func(args)
     except FmuError as e:  # e.g. a parameter the FMU refused at initialization
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except (ValueError, KeyError) as e:
-        print(f"error: {e.args[0] if e.args else e}", file=sys.stderr)
-        return 2
+        log.error("%s", e)
+        return EXIT_USAGE
+    except (ValueError, KeyError) as e:  # bad input named by the code that refused it
+        log.error("%s", e.args[0] if e.args else e)
+        return EXIT_USAGE
+    except KeyboardInterrupt as e:  # Ctrl-C outside a run (a run's own Ctrl-C ends in cmd_simulate)
+        log.error("interrupted%s", f": {e}" if str(e) else "")
+        return EXIT_INTERRUPTED
+    except OSError as e:  # a file that cannot be read or written
+        log.error("%s%s", f"{e.filename}: " if e.filename else "", e.strerror or e)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Build the project's two FMUs (plant, controller) into a folder, rebuilding only when stale."""
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -9,6 +10,7 @@ from .fmubuild import build_fmu, is_stale
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (or site-packages) holding plant_fmu/
 DEFAULT_FMU_DIR = Path("fmus")
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -33,15 +35,17 @@ def fmu_path(spec: FmuSpec, folder: Path | str = DEFAULT_FMU_DIR) -> Path:
 
 
 def build(folder: Path | str = DEFAULT_FMU_DIR, *, force: bool = False, log=None) -> dict[str, Path]:
-    """Build both FMUs into folder (when missing, stale or force); returns {model_name: path}."""
+    """Build both FMUs into folder (when missing, stale or force); returns {model_name: path}.
+
+    Each build is announced through `log` (a callable taking one string) when given, else at
+    INFO on this module's logger."""
     from plant_fmu.adapter import DEFAULT_EXPERIMENT  # same default experiment for both
 
     paths = {}
     for spec in SPECS:
         path = fmu_path(spec, folder)
         if force or not path.exists() or is_stale(path, spec.packages):
-            if log:
-                log(f"building {path}")
+            (log or logger.info)(f"building {path}")
             build_fmu(model_name=spec.model_name, adapter=spec.adapter, packages=spec.packages,
                       dest_dir=folder, description=spec.description, default_experiment=DEFAULT_EXPERIMENT,
                       author="quadfmu", version=__version__)

@@ -9,18 +9,34 @@ Per communication step k (t_k = t0 + k*h, from the integer k, never accumulated)
 Then one row is recorded at t_k and every component steps from t_k to t_k + h.
 
 One result format: a NumPy structured array, `time` first, then `component.variable` fields.
+
+Ctrl-C: while `run` is active in the main thread, a first SIGINT only sets STOP.requested; the
+loop polls it once per step and raises Interrupted with the rows recorded so far. A second
+SIGINT kills the process. (Python's default KeyboardInterrupt would be raised wherever the
+interpreter happens to be, usually inside an FMU's Python code or a ctypes callback, where
+pythonfmu turns it into fmi2Fatal and the run looks failed.)
 """
 from __future__ import annotations
 
+import logging
 import math
+import os
+import signal
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Optional, Sequence
+from typing import Callable, Iterator, Mapping, Optional, Sequence
 
 import numpy as np
 
 from .fmuinstance import FmuError, FmuInstance
 
 COUPLINGS = ("gauss-seidel", "jacobi")
+# Largest result array run() preallocates (rows x recorded variables x 8 bytes); a smaller
+# step than this allows is refused before the run instead of exhausting memory.
+MAX_RESULT_BYTES = 2e9
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -48,6 +64,59 @@ class SimulationError(RuntimeError):
         self.time = time
         self.result = result
         self.channel = channel
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped on request (Ctrl-C) between two steps. `result` holds every row
+    recorded up to then; `time` is the last recorded time (None when no row was recorded).
+    A KeyboardInterrupt, so code that does not know it still stops."""
+
+    def __init__(self, message: str, *, time: Optional[float], result: np.ndarray):
+        super().__init__(message)
+        self.time = time
+        self.result = result
+
+
+class FmuFileError(ValueError):
+    """An FMU file that cannot be opened (missing, truncated, corrupt, not an FMU)."""
+
+
+class _StopFlag:
+    __slots__ = ("requested",)
+
+    def __init__(self):
+        self.requested = False
+
+
+STOP = _StopFlag()  # set by deferred_sigint's handler, polled by the master once per step
+
+
+@contextmanager
+def deferred_sigint() -> Iterator[_StopFlag]:
+    """Within the block, a first SIGINT sets STOP.requested (and nothing else); a second one
+    kills the process with SIGINT at once. Nested blocks share the outer handler. Does nothing
+    outside the main thread or when SIGINT already has a handler other than Python's default."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield STOP
+        return
+
+    def handler(signum, frame):
+        if STOP.requested:  # the second Ctrl-C: no more waiting for the step to end
+            signal.signal(signal.SIGINT, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGINT)
+            return
+        STOP.requested = True
+
+    STOP.requested = False
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield STOP
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        pending, STOP.requested = STOP.requested, False
+    if pending:  # arrived after the last poll (e.g. while the FMUs were freed): not lost
+        raise KeyboardInterrupt
 
 
 @dataclass
@@ -97,6 +166,75 @@ def _type_of(inst: FmuInstance, name: str) -> str:
     return inst.variables[name].type
 
 
+_SETTABLE = ("parameter", "input")
+
+
+def typed_parameters(component: str, variables: Mapping[str, object],
+                     params: Mapping[str, object]) -> dict[str, object]:
+    """Check parameter overrides against the FMU's modelDescription variables and convert them
+    to their FMI type (a CLI's strings included). ValueError names component.name, the value,
+    the variable's type and its description, which states the valid range."""
+    out = {}
+    for name, value in params.items():
+        v = variables.get(name)
+        if v is None:
+            continue  # FmuInstance.vr raises the KeyError with close matches
+        what = f"{component}.{name} is {'an' if v.type[0] in 'IE' else 'a'} {v.type} {v.causality}" + (
+            f" ({v.description})" if v.description else "")
+        if v.causality not in _SETTABLE:
+            raise ValueError(f"{component}.{name} = {value!r}: {what}; only parameters and inputs can be set")
+        if v.type == "Real":
+            if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+                raise ValueError(f"{component}.{name} = {value!r} is not a number: {what}")
+            try:
+                value = float(value)
+            except ValueError:
+                raise ValueError(f"{component}.{name} = {value!r} is not a number: {what}") from None
+        elif v.type in ("Integer", "Enumeration"):
+            number = value
+            if isinstance(value, str):
+                try:
+                    number = float(value)
+                except ValueError:
+                    number = None
+            if isinstance(number, bool) or not isinstance(number, (int, float)) or not float(number).is_integer():
+                raise ValueError(f"{component}.{name} = {value!r} is not an integer: {what}")
+            value = int(number)
+        elif v.type == "Boolean":
+            text = str(value).strip().lower()
+            if isinstance(value, bool):
+                pass
+            elif text in ("true", "1"):
+                value = True
+            elif text in ("false", "0"):
+                value = False
+            else:
+                raise ValueError(f"{component}.{name} = {value!r} is not a Boolean (true or false): {what}")
+        elif v.type == "String":
+            value = str(value)
+        out[name] = value
+    return {**params, **out}
+
+
+def fmu_file_error(path, component: str, e: Exception) -> FmuFileError:
+    """The FmuFileError for an exception raised while opening the FMU file `path`."""
+    if isinstance(e, FileNotFoundError):
+        return FmuFileError(f"FMU file {path} of component {component!r} does not exist")
+    kind = type(e).__name__ if type(e).__module__ == "builtins" else f"{type(e).__module__}.{type(e).__name__}"
+    return FmuFileError(f"FMU file {path} of component {component!r} is not a readable FMU "
+                        f"(truncated or corrupt? rebuild it): {kind}: {e}")
+
+
+def _open(c: "Component") -> FmuInstance:
+    """FmuInstance(c.path), with an error that names the file when it is not a readable FMU."""
+    try:
+        return FmuInstance(c.path, instance_name=c.name)
+    except (FmuError, KeyboardInterrupt):
+        raise
+    except Exception as e:  # zipfile.BadZipFile, a missing or malformed modelDescription.xml, ...
+        raise fmu_file_error(c.path, c.name, e) from None
+
+
 def run(components: Sequence[Component], connections: Sequence[Connection], *, t_stop: float, h: float,
         t0: float = 0.0, record: Optional[Sequence[str]] = None,
         external: Optional[Callable[[float], Mapping[str, float]]] = None,
@@ -115,33 +253,41 @@ def run(components: Sequence[Component], connections: Sequence[Connection], *, t
         raise ValueError(f"stop time t_stop = {t_stop!r} s must be finite and > t0 = {t0!r} s")
     n_steps = int(round((t_stop - t0) / h))
     if abs(t0 + n_steps * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
-        raise ValueError(f"stop time {t_stop} s is not a whole number of steps h = {h} s from t0 = {t0} s")
+        raise ValueError(f"stop time {t_stop:g} s is not a whole number of steps h = {h:g} s from t0 = {t0:g} s: "
+                         f"the valid stop times are t0 + k h, e.g. {t0 + n_steps * h:.12g} s")
 
     insts: dict[str, FmuInstance] = {}
-    try:
+    with deferred_sigint():
+        try:
+            return _run(components, connections, insts, t0, t_stop, h, n_steps, record, external, limits,
+                        coupling, progress)
+        finally:
+            for inst in insts.values():
+                inst.close()
+
+
+def _run(components, connections, insts, t0, t_stop, h, n_steps, record, external, limits, coupling, progress):
+    for c in components:
+        inst = _open(c)
+        insts[c.name] = inst
+        params = typed_parameters(c.name, inst.variables, c.parameters) if c.parameters else None
+        inst.instantiate()
+        inst.setup(start_time=t0, stop_time=t_stop)
+        inst.enter_init()
+        if params:
+            inst.set_parameters(params)
+        if coupling != "jacobi":
+            inst.exit_init()
+    if coupling == "jacobi":
+        # Jacobi takes every input from outputs read before any input is set, and at t0
+        # there is no earlier step: without this, the first outputs of a direct-feedthrough
+        # component are computed from its inputs' start values (the controller then
+        # starts its filters from a vehicle at the origin). So, as libcosim does, propagate
+        # the initial values in initialization mode (one Jacobi sweep per component).
+        _propagate_initial_values(insts, connections, external, t0, sweeps=len(components))
         for c in components:
-            inst = FmuInstance(c.path, instance_name=c.name)
-            insts[c.name] = inst
-            inst.instantiate()
-            inst.setup(start_time=t0, stop_time=t_stop)
-            inst.enter_init()
-            if c.parameters:
-                inst.set_parameters(c.parameters)
-            if coupling != "jacobi":
-                inst.exit_init()
-        if coupling == "jacobi":
-            # Jacobi takes every input from outputs read before any input is set, and at t0
-            # there is no earlier step: without this, the first outputs of a direct-feedthrough
-            # component are computed from its inputs' start values (the controller then
-            # starts its filters from a vehicle at the origin). So, as libcosim does, propagate
-            # the initial values in initialization mode (one Jacobi sweep per component).
-            _propagate_initial_values(insts, connections, external, t0, sweeps=len(components))
-            for c in components:
-                insts[c.name].exit_init()
-        return _loop(components, insts, connections, t0, h, n_steps, record, external, limits, coupling, progress)
-    finally:
-        for inst in insts.values():
-            inst.close()
+            insts[c.name].exit_init()
+    return _loop(components, insts, connections, t0, h, n_steps, record, external, limits, coupling, progress)
 
 
 def _loop(components, insts, connections, t0, h, n_steps, record, external, limits, coupling, progress):
@@ -194,6 +340,14 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
         readers.append((_Typed(insts[comp], names), offset))
         offset += len(names)
     columns = [f"{c}.{n}" for c, names in rec_by_comp.items() for n in names]
+    need = 8.0 * (n_steps + 1) * len(columns)
+    if need > MAX_RESULT_BYTES:
+        h_min = 8.0 * len(columns) * n_steps * h / MAX_RESULT_BYTES
+        raise ValueError(
+            f"step h = {h:g} s over {n_steps * h:g} s is {n_steps} steps; recording {len(columns)} "
+            f"variables that needs {need / 1e9:.3g} GB, more than the {MAX_RESULT_BYTES / 1e9:g} GB limit: "
+            f"the valid range for this run is h >= {h_min:.3g} s (or a shorter run, or fewer variables)")
+    log.debug("%d steps of h = %g s (%s), recording %d variables", n_steps, h, coupling, len(columns))
     data = np.full((n_steps + 1, len(columns)), np.nan)
     times = t0 + h * np.arange(n_steps + 1)
 
@@ -210,8 +364,17 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
     def fail(msg: str, t: float, rows: int, channel=None):
         return SimulationError(msg, time=t, result=result(rows), channel=channel)
 
+    def interrupted(rows: int) -> Interrupted:
+        t_last = float(times[rows - 1]) if rows else None
+        at = "before the first step" if t_last is None else f"after t = {t_last:g} s"
+        return Interrupted(f"interrupted {at} ({rows} of {n_steps + 1} rows recorded)",
+                           time=t_last, result=result(rows))
+
+    stop = STOP
     k = 0
     rows = 0
+    if stop.requested:
+        raise interrupted(0)
     try:
         for k in range(n_steps + 1):
             t = t0 + k * h
@@ -237,6 +400,8 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
                 break
             for name in order:
                 insts[name].do_step(t, h)
+            if stop.requested:
+                raise interrupted(rows)
             if progress is not None:
                 progress(k + 1, n_steps)
     except FmuError as e:

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Mapping, Optional
 
 from ..fmi.build import CONTROLLER, PLANT, build, fmu_path
+from ..study.results import atomic_path
 from ..study.scenario import CONNECTIONS, PLANT_FORM, STATES, STEP
 
 DEFAULT_DEST = Path("fmus") / "QuadrotorClosedLoop.fmu"
@@ -85,8 +86,8 @@ def build_closed_loop_fmu(dest: Path | str = DEFAULT_DEST, *, fmu_dir: Path | st
             box.add_output(files["controller"], o, f"controller.{o}")
         out_name = f"{dest.stem}.fmu"
         box.make_fmu(out_name, step_size=step)  # parallel (Jacobi), mono-thread
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        shutil.move(str(stage / out_name), str(dest))
+        with atomic_path(dest) as tmp:  # the stage may be on another file system: copy, then rename
+            shutil.copyfile(stage / out_name, tmp)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return dest

@@ -53,6 +53,7 @@ What each master does differently (fmpy 0.3.32, libcosimpy 0.0.6, pythonfmu 0.7 
 """
 from __future__ import annotations
 
+import argparse
 import math
 import shutil
 import tempfile
@@ -68,7 +69,8 @@ import numpy as np
 from .. import __version__
 from ..fmi.build import CONTROLLER, PLANT, build, fmu_path
 from ..fmi.fmuinstance import pythonfmu_host_hygiene
-from ..fmi.master import Component, Connection, run
+from ..fmi.master import Component, Connection, fmu_file_error, run, typed_parameters
+from ..study.results import atomic_path
 from ..study.scenario import CONNECTIONS, Scenario
 
 NS = {
@@ -155,12 +157,15 @@ def export_ssp(path: Path | str = DEFAULT_SSP, *, fmu_dir: Path | str = "fmus", 
         "description": "Quadrotor plant and event-triggered controller, closed loop of Sect. 5"})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     for name, fmu in fmus.items():
-        md = read_model_description(str(fmu), validate=False)
+        try:
+            md = read_model_description(str(fmu), validate=False)
+        except Exception as e:  # a truncated or corrupt file: name it
+            raise fmu_file_error(fmu, name, e) from None
         variables = {v.name: v for v in md.modelVariables}
         comp = ET.SubElement(elements, _q("ssd", "Component"), {
             "name": name, "type": FMU_MIME, "source": f"resources/{fmu.name}"})
         connectors = ET.SubElement(comp, _q("ssd", "Connectors"))
-        bound = params.get(name, {})
+        bound = typed_parameters(name, variables, params.get(name, {}))
         for unknown in [p for p in bound if p not in variables]:
             raise KeyError(f"component {name!r} ({fmu.name}) has no variable {unknown!r}")
         for v in md.modelVariables:
@@ -200,13 +205,10 @@ def export_ssp(path: Path | str = DEFAULT_SSP, *, fmu_dir: Path | str = "fmus", 
     xml = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", xml)
         for fmu in fmus.values():
             z.write(fmu, f"resources/{fmu.name}")
-    tmp.replace(path)
     return path
 
 
@@ -476,7 +478,9 @@ def register(subparsers) -> None:
         description="Write the closed loop (both FMUs, their connections and the scenario's "
                     "parameters: plant form=channel, controller internal_reference=true) as an SSP 1.0 archive.")
     p.add_argument("--output", "-o", default=str(DEFAULT_SSP), help="archive to write (default %(default)s)")
-    p.add_argument("--fmu-dir", default="fmus", help="folder of the FMUs, built there when missing (default %(default)s)")
+    # the global `quadfmu --fmu-dir DIR export-ssp` works too: SUPPRESS keeps this one from resetting it
+    p.add_argument("--fmu-dir", default=argparse.SUPPRESS,
+                   help="folder of the FMUs, built there when missing (default: the global --fmu-dir, fmus)")
     p.add_argument("--stop-time", type=float, default=20.0, help="DefaultExperiment stopTime in s (default %(default)s)")
     p.add_argument("--step", type=float, default=0.001, help="fixed step in s (OSP annotation; default %(default)s)")
     p.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",

@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from .results import CHANNELS, PAPER_TABLE2, _per_channel, event_times
+from .results import CHANNELS, PAPER_TABLE2, _per_channel, event_times, savefig_atomic
 
 PathLike = Union[str, Path]
 
@@ -222,7 +222,7 @@ def save_all(result: np.ndarray, folder: PathLike, *, prefix: str = "", t_settle
     paths = []
     for name, make in figures.items():
         path = folder / f"{prefix}{name}.png"
-        make().savefig(path, dpi=dpi)
+        savefig_atomic(make(), path, dpi=dpi)
         paths.append(path)
     return paths
 

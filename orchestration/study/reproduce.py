@@ -10,8 +10,8 @@ which a run failed) is never applied: counts and metrics cover result[:-1].
 """
 from __future__ import annotations
 
+import logging
 import multiprocessing
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -22,9 +22,11 @@ import numpy as np
 from ..fmi.build import build
 from ..fmi.fmuinstance import FmuError
 from ..fmi.master import SimulationError
-from .results import (CHANNELS, channel_bands, markdown_table, read_csv, study_metrics, write_csv,
-                      write_rows_csv)
+from .results import (CHANNELS, channel_bands, markdown_table, read_csv, savefig_atomic, study_metrics,
+                      write_csv, write_rows_csv, write_text_atomic)
 from .scenario import PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, T_SETTLE, Scenario, run_closed_loop
+
+log = logging.getLogger(__name__)
 
 SCHEMES = ("FTCFB", "CFB", "DSC")
 TRIGGERS = ("event", "time")
@@ -93,8 +95,8 @@ class _Reporter:
         self.t0 = time.perf_counter()
 
     def say(self, text: str) -> None:
-        if self.enabled:
-            print(f"[reproduce] {text}", file=sys.stderr, flush=True)
+        # progress=False still leaves it to --verbose (DEBUG)
+        log.log(logging.INFO if self.enabled else logging.DEBUG, "[reproduce] %s", text)
 
     def finished(self, info: dict) -> None:
         self.counts["ok" if info["outcome"] == "ok" else "failed"] += 1
@@ -243,7 +245,7 @@ def write_figures(cases: dict, out_dir: Path, *, dpi: int = 150) -> dict[str, st
                 res, channels=POSITION, title=f"Triggering intervals, position subsystem ({tag})"),
         }
         for fname, make in makers.items():
-            make().savefig(out_dir / fname, dpi=dpi)
+            savefig_atomic(make(), out_dir / fname, dpi=dpi)
             written[fname] = FIGURES[fname] + ("" if main["name"] == "FTCFB_event" else f" [from {tag}]")
     trig = "event" if any(c["trigger"] == "event" for c in cases.values()) else \
         next(iter(cases.values()))["trigger"]
@@ -251,7 +253,7 @@ def write_figures(cases: dict, out_dir: Path, *, dpi: int = 150) -> dict[str, st
     if group:
         fig = plot_scheme_errors({s: c["result"] for s, c in group.items()},
                                  stopped={s: c["t_fail"] for s, c in group.items() if c["outcome"] != "ok"})
-        fig.savefig(out_dir / "fig8_scheme_errors.png", dpi=dpi)
+        savefig_atomic(fig, out_dir / "fig8_scheme_errors.png", dpi=dpi)
         written["fig8_scheme_errors.png"] = FIGURES["fig8_scheme_errors.png"].replace("event", trig)
     return written
 
@@ -279,7 +281,7 @@ def reproduce(out_dir, *, fmu_dir="fmus", t_stop: float = 20.0, h: float = 0.001
     unknown = [s for s in schemes if s not in SCHEMES] + [t for t in triggers if t not in TRIGGERS]
     if unknown:
         raise ValueError(f"unknown scheme/trigger {unknown}; choose from {SCHEMES} and {TRIGGERS}")
-    build(fmu_dir, log=(lambda m: print(f"[reproduce] {m}", file=sys.stderr)) if progress else None)
+    build(fmu_dir, log=lambda m: log.log(logging.INFO if progress else logging.DEBUG, "[reproduce] %s", m))
     infos = run_matrix(out, fmu_dir=str(fmu_dir), t_stop=t_stop, h=h, schemes=tuple(schemes),
                        triggers=tuple(triggers), workers=workers, progress=progress,
                        controller=controller)
@@ -499,7 +501,7 @@ def write_tables_and_report(out: Path, *, cases, table2, metrics, claims, figure
                             ["source", "scheme", "trigger", "t_stop", "h", "samples", *CHANNELS, "total", "status"]),
              write_rows_csv(metrics, out / "metrics.csv", _M_COLS)]
     t2md = _table2_md(table2, t_stop=t_stop, h=h)
-    (out / "table2.md").write_text("# Table 2: transmissions, time- vs event-triggered\n\n" + t2md + "\n")
+    write_text_atomic(out / "table2.md", "# Table 2: transmissions, time- vs event-triggered\n\n" + t2md + "\n")
     definitions = (
         f"Computed on each run's samples of [0, t_stop) (the last row is never applied). "
         f"IAE = int |v1| dt, ISE = int v1^2 dt (trapezoid, whole run); rms_after / max_abs_after over "
@@ -507,7 +509,7 @@ def write_tables_and_report(out: Path, *, cases, table2, metrics, claims, figure
         f"({bands['phi']:g} rad for angles, {bands['z']:g} m for positions; n/a = never, or the run stopped); "
         "effort_u2 = int u_a^2 dt, effort_abs = int |u_a| dt of the held control (N^2 s, N s; N m for psi); "
         "inter-event times in s. Units: rad for phi, theta, psi and m for z, x, y.")
-    (out / "metrics.md").write_text("# Per-channel metrics\n\n" + definitions + "\n\n" + markdown_table(
+    write_text_atomic(out / "metrics.md", "# Per-channel metrics\n\n" + definitions + "\n\n" + markdown_table(
         metrics, [(k, k, "{:.4g}") for k in _M_COLS]) + "\n")
     files += [out / "table2.md", out / "metrics.md"]
 
@@ -567,5 +569,5 @@ def write_tables_and_report(out: Path, *, cases, table2, metrics, claims, figure
                   *[f"| {c['scheme']} {c['trigger']} | {c['status']} |" for c in sub["cases"].values()], "",
                   f"### ({len(claims)}') {c3['claim']}", "", f"**Verdict: {c3['verdict']}**", ""]
         lines += [f"- {e}" for e in c3["evidence"]] + [""]
-    (out / "REPORT.md").write_text("\n".join(lines))
+    write_text_atomic(out / "REPORT.md", "\n".join(lines))
     return files + [out / "REPORT.md"]

@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+import uuid
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Mapping, Sequence, Union
+from typing import Any, Iterator, Mapping, Sequence, Union
 
 import numpy as np
 
@@ -22,6 +25,39 @@ PAPER_TABLE2 = (712, 1636, 367, 271, 246, 260)
 
 # 17 significant digits round-trip every float64 exactly (repr-equivalent).
 _FLOAT_FMT = "%.17g"
+
+
+# --------------------------------------------------------------------------- atomic writes
+
+@contextmanager
+def atomic_path(path: PathLike) -> Iterator[Path]:
+    """A temporary path next to `path` (same folder, so same file system, same suffix, so
+    savefig infers the format) that becomes `path` with os.replace when the block ends
+    normally, and is removed when it raises or is interrupted. A reader, or an interrupted
+    run, never sees a half-written file under the final name."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_text_atomic(path: PathLike, text: str) -> Path:
+    """Path.write_text through atomic_path."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+    return Path(path)
+
+
+def savefig_atomic(fig, path: PathLike, **kwargs) -> Path:
+    """fig.savefig through atomic_path."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, **kwargs)
+    return Path(path)
 
 
 # --------------------------------------------------------------------------- CSV
@@ -37,8 +73,7 @@ def write_csv(result: np.ndarray, path: PathLike) -> Path:
     if not names:
         raise ValueError("write_csv needs a structured array (dtype with field names)")
     data = _as_float_matrix(result)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         fh.write(",".join(names) + "\n")
         if data.size:
             np.savetxt(fh, data, fmt=_FLOAT_FMT, delimiter=",")
@@ -335,8 +370,7 @@ def write_rows_csv(rows: Sequence[Mapping[str, Any]], path: PathLike,
             return repr(float(v))
         return v
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(columns)
         for r in rows:

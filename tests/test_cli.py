@@ -1,0 +1,156 @@
+"""The command line: Ctrl-C, --version, --verbose and the FMU log, the global --fmu-dir.
+
+The misuse cases (bad values, files in the way, corrupt FMUs) are probe cases in
+tests/probe_cases/cli.py; these are the behaviours a probe case cannot show (exit 0, timing,
+signals, where each kind of output goes)."""
+from __future__ import annotations
+
+import importlib.metadata
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import orchestration
+from orchestration.cli import main
+from orchestration.fmi.master import STOP, Interrupted, deferred_sigint
+from orchestration.study.results import read_csv
+from orchestration.study.scenario import Scenario, run_closed_loop
+
+QUADFMU = str(Path(sys.executable).with_name("quadfmu"))
+
+
+def test_version_is_the_package_version(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"quadfmu {orchestration.__version__}"
+    assert importlib.metadata.version("quadfmu") == orchestration.__version__
+
+
+# --------------------------------------------------------------------------- Ctrl-C
+
+def test_first_sigint_sets_the_flag_and_is_raised_after_the_block():
+    """A Ctrl-C that no master loop polled is not lost: KeyboardInterrupt once the block ends,
+    and the default handler is back."""
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_sigint() as stop:
+            os.kill(os.getpid(), signal.SIGINT)
+            assert stop.requested  # the handler only set the flag: we are still here
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert not STOP.requested
+
+
+def test_second_sigint_kills_the_process():
+    code = ("import os, signal, time\nfrom orchestration.fmi.master import deferred_sigint\n"
+            "with deferred_sigint():\n    os.kill(os.getpid(), signal.SIGINT)\n    print('first', flush=True)\n"
+            "    os.kill(os.getpid(), signal.SIGINT)\n    time.sleep(10)\nprint('survived', flush=True)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert p.returncode == -signal.SIGINT, (p.returncode, p.stderr)
+    assert p.stdout.split() == ["first"]
+
+
+@pytest.mark.fmu
+def test_master_stops_after_the_step_in_which_sigint_arrived(fmu_dir):
+    """The handler runs as soon as os.kill returns (in progress(50), after step 49); the loop
+    records row 50, steps, polls the flag and raises Interrupted with rows 0..50."""
+    h = 0.001
+
+    def progress(done, total):
+        if done == 50:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(Interrupted) as info:
+        run_closed_loop(Scenario(t_stop=1.0, h=h), fmu_dir=fmu_dir, build_missing=False, progress=progress)
+    e = info.value
+    assert len(e.result) == 51 and e.time == pytest.approx(50 * h)
+    assert list(e.result["time"]) == [k * h for k in range(51)]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler and not STOP.requested
+    # the FMUs were freed cleanly: the same FMUs run again in this process
+    assert len(run_closed_loop(Scenario(t_stop=0.01, h=h), fmu_dir=fmu_dir, build_missing=False)) == 11
+
+
+@pytest.mark.fmu
+def test_sigint_at_a_random_time_during_simulate(fmu_dir, tmp_path):
+    """10 tries: SIGINT at a random instant of the event-triggered run. Each exits 130 within a
+    second, keeps the rows recorded in result_partial.csv, leaves nothing under a final name
+    and no temporary file, and never starts the time-triggered run."""
+    t_stop, h = 2.0, 0.001  # 2000 steps, about 0.6 s of run on this machine; the delay stays below
+    rng = random.Random()
+    for attempt in range(10):
+        out = tmp_path / f"try{attempt}"
+        p = subprocess.Popen([QUADFMU, "--fmu-dir", str(fmu_dir), "simulate", "--stop-time", str(t_stop),
+                              "--step", str(h), "--no-plots", "-o", str(out)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        head = []
+        for line in p.stderr:  # the first progress line: the run has started
+            head.append(line)
+            if "event-triggered:" in line:
+                break
+        delay = rng.uniform(0.0, 0.4)
+        time.sleep(delay)
+        t_signal = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        stdout, rest = p.communicate(timeout=30)
+        waited = time.monotonic() - t_signal
+        err = "".join(head) + rest
+        what = f"try {attempt}, SIGINT {delay:.3f} s after the first progress line:\n{err[-2000:]}"
+        assert p.returncode == 130, what
+        assert waited < 1.0, what
+        assert "Traceback" not in err + stdout and "time-triggered" not in err, what
+        assert re.search(r"error: event-triggered run interrupted after t = [0-9.]+ s \((\d+) of 2001 rows "
+                         r"recorded\); the rows recorded are in \S+/result_partial\.csv", err), what
+        files = sorted(f.name for f in out.iterdir())
+        assert files == ["result_partial.csv"], (files, what)  # no result.csv, no temporary file
+        res = read_csv(out / "result_partial.csv")
+        n = int(re.search(r"\((\d+) of 2001", err).group(1))
+        assert 1 <= len(res) == n < 2001, what
+        assert list(res["time"]) == pytest.approx([k * h for k in range(n)], abs=1e-12)
+
+
+# --------------------------------------------------------------------------- logging
+
+@pytest.mark.fmu
+def test_progress_on_stderr_and_table_on_stdout(fmu_dir, tmp_path, capsys):
+    assert main(["--fmu-dir", str(fmu_dir), "simulate", "--stop-time", "0.05", "--trigger", "event",
+                 "--no-plots", "-o", str(tmp_path)]) == 0
+    cap = capsys.readouterr()
+    assert "event-triggered: 100% (50/50 steps" in cap.err and "transmissions" not in cap.err
+    assert "transmissions, event-trig." in cap.out and "%" not in cap.out
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("flag_position", ["global", "subcommand"])
+def test_verbose_shows_the_fmu_log(fmu_dir, tmp_path, capsys, flag_position):
+    args = ["simulate", "--stop-time", "0.01", "--trigger", "event", "--no-plots", "-o", str(tmp_path),
+            "--set", "controller.mu_1=2"]
+    assert main(["--fmu-dir", str(fmu_dir), *args]) == 2
+    quiet = capsys.readouterr().err
+    assert "quadfmu.fmu:" not in quiet and "recording" not in quiet
+    verbose = ["-v", "--fmu-dir", str(fmu_dir), *args] if flag_position == "global" else \
+        ["--fmu-dir", str(fmu_dir), *args, "--verbose"]
+    assert main(verbose) == 2
+    err = capsys.readouterr().err
+    # what the controller FMU itself logged, through the 'quadfmu.fmu' logger
+    assert re.search(r"quadfmu\.fmu: \[controller:\w+:\w*\] .*mu_1 = 2\.0 is outside the valid range", err, re.S), err
+    assert "orchestration.fmi.master: 10 steps of h = 0.001 s" not in err  # refused before the loop
+    assert "error: " in err
+
+
+# --------------------------------------------------------------------------- --fmu-dir
+
+@pytest.mark.fmu
+def test_export_ssp_uses_the_global_fmu_dir(fmu_dir, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a default of "fmus" would build into tmp_path/fmus
+    assert main(["--fmu-dir", str(fmu_dir), "export-ssp", "-o", "x.ssp"]) == 0
+    assert not (tmp_path / "fmus").exists()
+    with zipfile.ZipFile(tmp_path / "x.ssp") as z:
+        for name in ("QuadrotorPlant.fmu", "EventTriggeredController.fmu"):
+            assert z.read(f"resources/{name}") == (Path(fmu_dir) / name).read_bytes()
