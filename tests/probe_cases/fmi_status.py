@@ -36,7 +36,7 @@ def instance(name, model, params=None, initialize=True, exit_init=True):
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
         for k, v in (params or {}).items():
-            (fmu.setString if isinstance(v, str) else fmu.setReal)([vr[k]], [v.encode() if isinstance(v, str) else v])
+            (fmu.setString if isinstance(v, str) else fmu.setReal)([vr[k]], [v])
         if exit_init:
             fmu.exitInitializationMode()
     return fmu, vr
@@ -155,6 +155,9 @@ CASES = [
     _case("exit_init_twice", "fmi2ExitInitializationMode a second time",
           r"fmi2ExitInitializationMode returned fmi2Fatal", r"in the step phase",
           "EventTriggeredController", "lambda f, vr: f.exitInitializationMode()"),
+    _case("enter_init_twice", "fmi2EnterInitializationMode a second time",
+          r"fmi2EnterInitializationMode returned fmi2Fatal", r"in the initialization phase",
+          "QuadrotorPlant", "lambda f, vr: f.enterInitializationMode()", exit_init=False),
     # 4. a non-finite input: refused by fmi2SetReal itself
     _case("nan_input", "fmi2SetReal of NaN into a measured state",
           r"fmi2SetReal returned fmi2Fatal", r"input theta = nan is not finite",
