@@ -36,6 +36,7 @@ Stdlib + pythonfmu only: this file is bundled inside the FMUs.
 """
 from __future__ import annotations
 
+import ctypes
 import functools
 import logging
 import math
@@ -92,8 +93,7 @@ def refuse(slave, call: str, error: BaseException) -> FmiRefusal:
 
 
 def _give_back_references(slave) -> None:
-    import ctypes  # only on a refusal; the FMU runs in the host's interpreter, so pythonapi is it
-
+    # the FMU runs in the host's interpreter, so ctypes.pythonapi is that interpreter's C API
     for obj in (type(slave), slave, slave._get_log_queue()):
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
 
