@@ -1,0 +1,42 @@
+"""Median and spread over perturbed runs (orchestration/study/spread.py), through the real FMUs."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from orchestration.study.scenario import Scenario
+from orchestration.study.spread import markdown, perturbations, spread, write
+
+
+def test_perturbations_are_seeded_and_bounded():
+    a = perturbations(10, 1e-9, seed=3)
+    assert a.shape == (10, 6)
+    assert np.all(np.abs(a) <= 1e-9) and np.all(a != 0.0)
+    assert np.array_equal(a, perturbations(10, 1e-9, seed=3))
+    assert not np.array_equal(a, perturbations(10, 1e-9, seed=4))
+
+
+@pytest.mark.parametrize("runs, eps", [(0, 1e-9), (2, -1.0), (2, float("nan"))])
+def test_perturbations_refuse_bad_values(runs, eps):
+    with pytest.raises(ValueError, match="outside the valid range"):
+        perturbations(runs, eps, seed=0)
+
+
+@pytest.mark.fmu
+def test_spread_zero_for_identical_runs_and_nonzero_when_perturbed(fmu_dir, tmp_path):
+    """eps = 0: the runs are the same loop, so min = max (the FMU loop is deterministic).
+    eps = 1e-3 (far above roundoff): at least one count moves within 1 s."""
+    base = Scenario(t_stop=1.0)
+    same = spread(base, fmu_dir=str(fmu_dir), runs=2, eps=0.0, triggers=("event",), workers=2)
+    moved = spread(base, fmu_dir=str(fmu_dir), runs=2, eps=1e-3, triggers=("event",), workers=2)
+    for out in (same, moved):
+        assert out["modes"]["event"]["finished"] == 2
+    tx = {ch: v["transmissions"] for ch, v in same["modes"]["event"]["channels"].items()}
+    assert all(s["min"] == s["max"] and s["min"] > 1 for s in tx.values())
+    moved_tx = [v["transmissions"] for v in moved["modes"]["event"]["channels"].values()]
+    assert any(s["min"] != s["max"] for s in moved_tx)
+    js, md = write(moved, tmp_path)
+    assert json.loads(js.read_text())["runs"] == 2
+    assert "median [min, max]" in md.read_text() and md.read_text() == markdown(moved)
