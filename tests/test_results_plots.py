@@ -12,8 +12,9 @@ import pytest
 from matplotlib.figure import Figure
 
 from orchestration.study import plots
-from orchestration.study.results import (CHANNELS, PAPER_TABLE2, channel_metrics, format_table,
-                                   read_csv, summary, transmission_rows, write_csv)
+from orchestration.study import results as results_module
+from orchestration.study.results import (CHANNELS, PAPER_TABLE2, atomic_path, channel_metrics, format_table,
+                                   read_csv, savefig_atomic, summary, transmission_rows, write_csv)
 
 H, N = 0.01, 2001
 AMPL = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
@@ -87,6 +88,38 @@ def test_csv_round_trip_is_exact(result, tmp_path):
         assert np.array_equal(back[n], r[n], equal_nan=True), n
 
 
+@pytest.mark.parametrize("interruption", [KeyboardInterrupt, OSError])
+def test_interrupted_csv_write_leaves_the_old_file_and_no_temporary(result, tmp_path, monkeypatch, interruption):
+    """write_csv interrupted half-way (Ctrl-C, a full disk): the final name keeps the previous
+    complete file, and the temporary file is gone."""
+    path = write_csv(result[:10], tmp_path / "run.csv")
+    before = path.read_bytes()
+    real = np.savetxt
+
+    def half_then_fail(fh, data, **kw):
+        real(fh, data[: len(data) // 2], **kw)
+        fh.flush()
+        raise interruption("interrupted half-way")
+
+    monkeypatch.setattr(results_module.np, "savetxt", half_then_fail)
+    with pytest.raises(interruption):
+        write_csv(result, path)
+    assert path.read_bytes() == before
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["run.csv"]
+
+
+def test_atomic_path_renames_only_a_complete_file(result, tmp_path):
+    target = tmp_path / "sub" / "fig.png"
+    with atomic_path(target) as tmp:
+        assert tmp.parent == target.parent and tmp.suffix == ".png" and tmp != target
+        tmp.write_bytes(b"x")
+        assert not target.exists()  # nothing under the final name until the block ends
+    assert target.read_bytes() == b"x"
+    savefig_atomic(plots.plot_errors(result), target, dpi=50)  # the format comes from the suffix
+    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(q.name for q in target.parent.iterdir()) == ["fig.png"]
+
+
 def test_csv_loadable_by_genfromtxt_and_pandas(result, tmp_path):
     path = write_csv(result, tmp_path / "run.csv")
     g = np.genfromtxt(path, delimiter=",", names=True, deletechars=set())
@@ -120,7 +153,8 @@ def test_error_metrics_match_closed_form(result):
         # |cos| has kinks at the zero crossings, so the trapezoid is only close here.
         assert m[c]["iae"] == pytest.approx(40 * a / math.pi, rel=1e-3)
         v1 = result[f"controller.v1_{i}"]
-        assert m[c]["iae"] == pytest.approx(np.trapezoid(np.abs(v1), t), rel=1e-12)
+        y = np.abs(v1)  # the trapezoid rule written out (results.py calls np.trapezoid)
+        assert m[c]["iae"] == pytest.approx(float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))), rel=1e-12)
 
 
 def test_event_metrics_match_known_pattern(result):

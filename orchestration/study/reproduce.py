@@ -21,7 +21,7 @@ import numpy as np
 
 from ..fmi.build import build
 from ..fmi.fmuinstance import FmuError
-from ..fmi.master import SimulationError
+from ..fmi.master import Interrupted, SimulationError
 from .results import (CHANNELS, channel_bands, markdown_table, read_csv, savefig_atomic, study_metrics,
                       write_csv, write_rows_csv, write_text_atomic)
 from .scenario import PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, T_SETTLE, Scenario, run_closed_loop
@@ -67,6 +67,9 @@ def run_case(scheme: str, trigger: str, *, t_stop: float, h: float, fmu_dir: str
     try:
         res = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False)
         info.update(outcome="ok", status="ok")
+    except Interrupted as e:  # Ctrl-C reached this worker too: keep its rows (the parent stops)
+        res = e.result
+        info.update(outcome="interrupted", status=str(e), message=str(e))
     except SimulationError as e:
         res = e.result
         info.update(t_fail=float(e.time), channel=e.channel, message=str(e))
@@ -121,16 +124,20 @@ def run_matrix(out_dir: Path, *, fmu_dir: str, t_stop: float, h: float, schemes:
     with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool:
         futures = {pool.submit(run_case, s, tr, t_stop=t_stop, h=h, fmu_dir=str(fmu_dir),
                                raw_dir=str(raw), controller=controller): (s, tr) for s, tr in cases}
-        for fut in as_completed(futures):
-            s, tr = futures[fut]
-            try:
-                info = fut.result()
-            except Exception as e:  # a worker that crashed or raised something unexpected
-                info = {"scheme": s, "trigger": tr, "name": case_name(s, tr), "csv": None,
-                        "outcome": "error", "status": f"error: {type(e).__name__}: {e}",
-                        "t_fail": None, "channel": None, "message": repr(e), "wall_s": float("nan")}
-            infos[info["name"]] = info
-            rep.finished(info)
+        try:
+            for fut in as_completed(futures):
+                s, tr = futures[fut]
+                try:
+                    info = fut.result()
+                except Exception as e:  # a worker that crashed or raised something unexpected
+                    info = {"scheme": s, "trigger": tr, "name": case_name(s, tr), "csv": None,
+                            "outcome": "error", "status": f"error: {type(e).__name__}: {e}",
+                            "t_fail": None, "channel": None, "message": repr(e), "wall_s": float("nan")}
+                infos[info["name"]] = info
+                rep.finished(info)
+        except KeyboardInterrupt:  # Ctrl-C: start no further case (the running ones stop at their next step)
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
     rep.say(f"all {len(cases)} cases finished in {time.perf_counter() - rep.t0:.1f} s")
     return {case_name(s, tr): infos[case_name(s, tr)] for s, tr in cases}  # matrix order
 

@@ -108,10 +108,7 @@ def _as_float_matrix(result: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- metrics
 
 def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:
-    # Written out because np.trapz was removed in NumPy 2 and np.trapezoid is missing in NumPy 1.
-    if len(t) < 2:
-        return 0.0
-    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+    return float(np.trapezoid(y, t)) if len(t) >= 2 else 0.0  # NumPy >= 2.0 (pyproject: >= 2.1.3)
 
 
 def _opt(x) -> float | None:
