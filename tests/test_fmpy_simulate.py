@@ -14,10 +14,9 @@ Input), and what that means here:
   t_k+1. Only the first row (t = 0, read after initialization) and the outputs that depend on the
   controller's state alone (Lambda_hat_i, Gamma_hat_i) are comparable row by row.
 
-In-process, a second plain fmpy.simulate_fmu of the same pythonfmu FMU segfaults: the first run
-left its shim module resources/<model>.py in sys.modules and deleted its unzip folder (see
-orchestration/fmi/fmuinstance.py). simulate() below drops that module around each run. The fmpy
-command line runs one simulation per process and is not affected.
+Every run here is a plain fmpy.simulate_fmu in this one process, with nothing around it: the FMUs'
+shim (orchestration/fmi/fmubuild.py) undoes what pythonfmu's loader leaves behind, which made a
+second call segfault before (tests/test_reuse.py).
 """
 from __future__ import annotations
 
@@ -30,7 +29,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.util import read_csv
 
 from controller_fmu.reference import paper_reference
-from orchestration.fmi.fmuinstance import FmuInstance, pythonfmu_host_hygiene
+from orchestration.fmi.fmuinstance import FmuInstance
 from orchestration.study.scenario import Scenario, run_closed_loop
 
 pytestmark = pytest.mark.fmu
@@ -47,10 +46,8 @@ HELD = ["tau_T", "tau_phi", "tau_theta", "tau_psi", "u_a_4", "u_a_5", "u_a_6"]
 
 
 def simulate(fmu_path, **kwargs) -> np.ndarray:
-    """fmpy.simulate_fmu, safe to call more than once per process for pythonfmu FMUs."""
-    module = read_model_description(str(fmu_path)).coSimulation.modelIdentifier
-    with pythonfmu_host_hygiene([module]):
-        return simulate_fmu(str(fmu_path), **kwargs)
+    """Plain fmpy.simulate_fmu (fmpy wants the path as a str)."""
+    return simulate_fmu(str(fmu_path), **kwargs)
 
 
 def controller_io(fmu_path) -> tuple[list[str], list[str]]:

@@ -6,13 +6,17 @@ tests/test_fmu_plumbing.py, which pins the ones we rely on):
 * The FMU's binary has no libpython of its own: it runs in the master's
   interpreter and shares sys.modules (hence the private-import shim in
   fmubuild.py). fmi2Instantiate inserts <unzipdir>/resources into sys.path
-  on *every* instantiation and never removes it; FmuInstance.instantiate
-  puts sys.path back so the host is not polluted.
-* fmi2Instantiate imports resources/<modelIdentifier>.py by module name; if
-  sys.modules still holds that module from an instance whose unzip dir has
-  been deleted, fmi2Instantiate SEGFAULTS. FmuInstance therefore drops that
-  module from sys.modules before and after instantiating (each instance
-  runs the shim of its own extracted copy).
+  on *every* instantiation and never removes it, imports
+  resources/<modelIdentifier>.py by module name (reusing a module of that
+  name left in sys.modules, even one whose unzip dir is gone), then runs that
+  file's source again and drops a reference to the module's dict it never
+  took (pythonfmu's findClass). With pythonfmu's own scripts this makes a
+  second plain fmpy.simulate_fmu in one process SEGFAULT, and every
+  instantiation keep a private copy of the bundled packages alive.
+  Our shim (fmubuild-3) undoes all of it inside the FMU, so plain fmpy is
+  safe (tests/test_reuse.py, `quadfmu bench-reuse`). FmuInstance still wraps
+  fmi2Instantiate in pythonfmu_host_hygiene, for pythonfmu FMUs built
+  otherwise (older builds of ours, other tools'); for ours it changes nothing.
 * Slave raises in exit_initialization_mode / do_step / a setter (fmi2SetReal
   etc.): the call returns fmi2Fatal (4), not fmi2Error. The logger receives
   one message with status 4, category NULL and the text
@@ -97,12 +101,14 @@ _C_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)  # module lifetime: never coll
 
 @contextmanager
 def pythonfmu_host_hygiene(model_identifiers: Sequence[str]):
-    """Around anything that instantiates pythonfmu FMUs (ours or another master).
+    """Around anything that instantiates pythonfmu FMUs not built by fmubuild-3 or later.
 
-    The C loader imports resources/<modelIdentifier>.py by module name and leaves resources/ on
-    sys.path. A module of that name cached by an earlier instance whose unzip folder is gone
-    makes the next fmi2Instantiate segfault, so the host keeps none of them: they are dropped
-    before and after, and sys.path is put back."""
+    pythonfmu 0.7's loader imports resources/<modelIdentifier>.py by module name and leaves
+    resources/ on sys.path. With a plain pythonfmu script, a module of that name cached by an
+    earlier instance whose unzip folder is gone makes the next fmi2Instantiate segfault, so the
+    host keeps none of them: they are dropped before and after, and sys.path is put back.
+    Our FMUs' shim does this itself (see the top of this module), so for them this is a
+    no-op; it does not stop pythonfmu's per-instantiation leak in other FMUs."""
     saved_path = list(sys.path)
     for m in model_identifiers:
         sys.modules.pop(m, None)
