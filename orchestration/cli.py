@@ -189,6 +189,16 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_bench_reuse(args) -> int:
+    from .fmi.build import SPECS, fmu_path
+    from .fmi.reuse import format_results, measure_reuse
+
+    build(args.fmu_dir)
+    results = measure_reuse([fmu_path(s, args.fmu_dir) for s in SPECS], calls=args.calls, cycles=args.cycles)
+    print(format_results(results))
+    return 0 if all(r.ok for r in results) else EXIT_FAILED
+
+
 def cmd_reproduce(args) -> int:
     """The whole study (schemes x triggers) through the FMUs: figures, Table 2, metrics, REPORT.md."""
     from .study.reproduce import COMPARISON, reproduce
@@ -350,6 +360,13 @@ def make_parser() -> argparse.ArgumentParser:
     k.add_argument("--step", type=float, default=STEP)
     k.add_argument("--repeat", type=int, default=3)
     k.set_defaults(func=cmd_bench)
+
+    from .fmi.reuse import run_count
+    u = sub.add_parser("bench-reuse", help="RSS and sys.path growth over many plain fmpy runs of each FMU in one process")
+    u.add_argument("--calls", type=run_count, default=1000, help="fmpy.simulate_fmu calls per FMU (default: %(default)s)")
+    u.add_argument("--cycles", type=run_count, default=2000,
+                   help="instantiate/initialize/10 steps/terminate/free cycles per FMU (default: %(default)s)")
+    u.set_defaults(func=cmd_bench_reuse)
 
     for sp in {id(v): v for v in sub.choices.values()}.values():
         # -v also after the subcommand; SUPPRESS keeps a subcommand from resetting the global one
