@@ -16,11 +16,13 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
+from fmpy import read_model_description
 
 import orchestration
 from orchestration.cli import main
-from orchestration.fmi.master import STOP, Interrupted, deferred_sigint
+from orchestration.fmi.master import STOP, Interrupted, deferred_sigint, typed_parameters
 from orchestration.study.results import read_csv
 from orchestration.study.scenario import Scenario, run_closed_loop
 
@@ -142,6 +144,27 @@ def test_verbose_shows_the_fmu_log(fmu_dir, tmp_path, capsys, flag_position):
     assert re.search(r"quadfmu\.fmu: \[controller:\w+:\w*\] .*mu_1 = 2\.0 is outside the valid range", err, re.S), err
     assert "orchestration.fmi.master: 10 steps of h = 0.001 s" not in err  # refused before the loop
     assert "error: " in err
+
+
+# --------------------------------------------------------------------------- --set values
+
+@pytest.mark.fmu
+def test_overrides_take_the_type_of_their_variable(fmu_dir):
+    """What --set, a campaign spec or Python code passes is converted to the variable's FMI type
+    from the modelDescription, or refused with the name, the value and the variable's description."""
+    md = read_model_description(str(Path(fmu_dir) / "EventTriggeredController.fmu"))
+    var = {v.name: v for v in md.modelVariables}
+    got = typed_parameters("controller", var, {"mu_1": "0.25", "R_1": np.int64(1), "n1": np.float64(3.0),
+                                               "internal_reference": "true", "scheme": "CFB"})
+    assert got == {"mu_1": 0.25, "R_1": 1.0, "n1": 3, "internal_reference": True, "scheme": "CFB"}
+    assert type(got["n1"]) is int and type(got["R_1"]) is float
+    for bad, message in ((("mu_1", True), r"controller\.mu_1 = True is not a number"),
+                         (("n1", "3.5"), r"controller\.n1 = '3\.5' is not an integer: .*1/2 < n < 1"),
+                         (("n1", 2.0 ** 40), r"outside the range of an FMI Integer"),
+                         (("internal_reference", 2), r"= 2 is not a Boolean \(true or false\)"),
+                         (("v1_1", 0.0), r"controller\.v1_1 = 0\.0: .* output .*only parameters and inputs")):
+        with pytest.raises(ValueError, match=message):
+            typed_parameters("controller", var, dict([bad]))
 
 
 # --------------------------------------------------------------------------- --fmu-dir

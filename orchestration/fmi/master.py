@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
+import numbers
 import os
 import signal
 import threading
@@ -183,22 +184,17 @@ def typed_parameters(component: str, variables: Mapping[str, object],
             f" ({v.description})" if v.description else "")
         if v.causality not in _SETTABLE:
             raise ValueError(f"{component}.{name} = {value!r}: {what}; only parameters and inputs can be set")
+        number = _number(value)
         if v.type == "Real":
-            if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+            if number is None:
                 raise ValueError(f"{component}.{name} = {value!r} is not a number: {what}")
-            try:
-                value = float(value)
-            except ValueError:
-                raise ValueError(f"{component}.{name} = {value!r} is not a number: {what}") from None
+            value = float(number)
         elif v.type in ("Integer", "Enumeration"):
-            number = value
-            if isinstance(value, str):
-                try:
-                    number = float(value)
-                except ValueError:
-                    number = None
-            if isinstance(number, bool) or not isinstance(number, (int, float)) or not float(number).is_integer():
+            if number is None or not math.isfinite(number) or not float(number).is_integer():
                 raise ValueError(f"{component}.{name} = {value!r} is not an integer: {what}")
+            if not -2**31 <= int(number) < 2**31:
+                raise ValueError(f"{component}.{name} = {value!r} is outside the range of an FMI Integer "
+                                 f"[-2**31, 2**31): {what}")
             value = int(number)
         elif v.type == "Boolean":
             text = str(value).strip().lower()
@@ -223,6 +219,21 @@ def fmu_file_error(path, component: str, e: Exception) -> FmuFileError:
     kind = type(e).__name__ if type(e).__module__ == "builtins" else f"{type(e).__module__}.{type(e).__name__}"
     return FmuFileError(f"FMU file {path} of component {component!r} is not a readable FMU "
                         f"(truncated or corrupt? rebuild it): {kind}: {e}")
+
+
+def _number(value):
+    """value as a real number (numpy scalars and numeric text included), None if it is none;
+    bool is not a number here."""
+    if isinstance(value, (bool, np.bool_)):
+        return None
+    if isinstance(value, numbers.Real):
+        return value
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return None
+    return None
 
 
 def _open(c: "Component") -> FmuInstance:
