@@ -12,6 +12,12 @@ import itertools
 
 import numpy as np
 
+from fmu_common.accel import python_function
+
+from . import kernels as K
+
+_ratio = python_function(K.membership_ratio)
+
 
 def memberships(x, centers, width):
     """Gaussian membership grades, shape (..., n_centres)."""
@@ -20,19 +26,13 @@ def memberships(x, centers, width):
     return np.exp(-0.5 * d * d)
 
 
-def _scaled_memberships(x, centers, width):
-    """Memberships divided by the largest one of each input: the normalised basis is unchanged,
-    and far from the centres the grades no longer underflow to 0/0."""
-    c = np.asarray(centers, dtype=float)
-    d = (np.asarray(x, dtype=float)[..., None] - c) / width
-    d2 = d * d
-    return np.exp(-0.5 * (d2 - d2.min(axis=-1, keepdims=True)))
-
-
 def basis_square_norm(x, centers, width):
-    """phi(x)^T phi(x) for inputs x of shape (..., n_inputs); returns shape (...)."""
-    mu = _scaled_memberships(x, centers, width)
-    return np.prod((mu * mu).sum(axis=-1) / mu.sum(axis=-1) ** 2, axis=-1)
+    """phi(x)^T phi(x) for inputs x of shape (..., n_inputs); returns shape (...). The product
+    over the inputs of kernels.membership_ratio, which the controller runs."""
+    c = tuple(float(v) for v in centers)
+    w = float(width)
+    ratio = np.vectorize(lambda v: _ratio(float(v), c, 0, len(c), w), otypes=[float])
+    return np.prod(ratio(np.asarray(x, dtype=float)), axis=-1)
 
 
 def basis(x, centers, width):
