@@ -1,24 +1,35 @@
-"""Campaigns: spec parsing (core tier) and a small campaign on a local dask cluster of two
-worker processes on loopback (FMU tier): complete, consistent with single runs, resilient to a
-killed worker, resumable."""
+"""Campaigns: spec parsing and the ledger (core tier), the spec checked against the FMUs, and
+small campaigns on a local dask cluster of two worker processes on loopback (FMU tier):
+complete, consistent with single runs, resilient to a killed worker, resumable, and a Ctrl-C
+of the real command that loses nothing."""
 from __future__ import annotations
 
+import csv
+import functools
 import json
+import logging
 import os
+import random
 import signal
+import subprocess
 import sys
-import threading
+import tempfile
 import time
+from pathlib import Path
 
 import cloudpickle
+import numpy as np
 import pytest
 
-from orchestration.fmi.build import SPECS, fmu_path
-from orchestration.campaign.runner import RESULTS, read_results, run_campaign, run_case
+from orchestration.campaign import case as case_mod
+from orchestration.campaign.ledger import FRAGMENTS, Ledger, read_rows, repair
 from orchestration.campaign.report import summarise
-from orchestration.campaign.spec import load_spec, parse_spec
+from orchestration.campaign.runner import (RESULTS, CampaignError, read_results, resume_key, run_campaign,
+                                           run_case)
+from orchestration.campaign.spec import METRICS, SpecError, check_against_fmus, load_spec, parse_spec
+from orchestration.fmi.build import CONTROLLER, PLANT, SPECS, fmu_path
 
-cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the crash runner below goes to workers
+cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the crash runners below go to workers
 
 SPEC = """
 [campaign]
@@ -40,10 +51,14 @@ values = [1.0, 0.5]
 """
 
 
-def _spec(tmp_path, t_stop=0.3, rho="[1.0, 0.6]"):
-    path = tmp_path / "small.toml"
+def _spec(tmp_path, t_stop=0.3, rho="[1.0, 0.6]", name="small.toml"):
+    path = tmp_path / name
     path.write_text(SPEC.format(t_stop=t_stop, rho=rho))
     return load_spec(path)
+
+
+def _fmus(fmu_dir):
+    return {"plant": fmu_path(PLANT, fmu_dir), "controller": fmu_path(CONTROLLER, fmu_dir)}
 
 
 # ----------------------------------------------------------------------------- spec (core tier)
@@ -79,15 +94,169 @@ high = 0.9
 
 
 @pytest.mark.parametrize("edit, message", [
-    (("h = 0.001", "h = -1"), r"h = -1.0 s is outside"),
+    (("h = 0.001", "h = -1"), r"h = -1.0 s is outside the valid range \(0, t_stop\]"),
     (('name = "rho"\ntargets = ["plant.rho_*"]', 'name = "rho"\ntargets = ["rotor.rho_1"]'), "plant.NAME or controller.NAME"),
     (("values = [1.0, 0.6]", "values = []"), "empty 'values'"),
     (("t_stop = 0.3", 't_stop = 0.3\nmode = "sweep"'), r"mode = 'sweep' is not one of"),
+    (("t_settle = 0.2", "t_setle = 0.2"), r"\[campaign\] has unknown key\(s\) 't_setle' \(did you mean 't_settle'\?\)"),
+    (("t_settle = 0.2", "t_settle = 0.3"), r"t_settle = 0.3 s is outside the valid range \[0, t_stop\) = \[0, 0.3\)"),
+    (("t_settle = 0.2", 'metrics = ["max_abs", "iae"]'), r"metrics = \['max_abs', 'iae'\]: each must be one of"),
+    (("values = [1.0, 0.5]", 'values = ["FTCFB", 0.5]'), r"value 'FTCFB': scale = true needs numbers"),
+    (("values = [1.0, 0.6]", "values = [1.0, 1.0]"), r"values \[1.0, 1.0\] repeat a value"),
 ])
 def test_bad_spec_is_refused_with_the_field(edit, message):
     text = SPEC.format(t_stop=0.3, rho="[1.0, 0.6]").replace(*edit)
-    with pytest.raises(ValueError, match=message):
-        parse_spec(text)
+    assert text != SPEC.format(t_stop=0.3, rho="[1.0, 0.6]")
+    with pytest.raises(SpecError, match=message):
+        parse_spec(text, source="x.toml")
+
+
+def test_metrics_are_the_keys_of_channel_metrics():
+    from orchestration.study.results import channel_metrics
+
+    n = 5
+    fields = [("time", float)] + [(f"controller.{v}_{i}", float) for v in ("v1", "event", "n_tx") for i in range(1, 7)]
+    res = np.zeros(n, dtype=fields)
+    res["time"] = np.arange(n) * 0.1
+    assert set(channel_metrics(res, t_settle=0.0)["phi"]) == set(METRICS)
+
+
+# ----------------------------------------------------------------------------- ledger (core tier)
+def _row(i):
+    return {"case_id": f"c{i}", "outcome": "converged", "value": i}
+
+
+def test_ledger_repairs_a_half_written_line_and_appends_after_it(tmp_path, caplog):
+    """The issue's case: the ledger ends in a half line; the next row must not be glued to it."""
+    path = tmp_path / RESULTS
+    full = "".join(json.dumps(_row(i)) + "\n" for i in range(3))
+    cut = json.dumps(_row(3))[:17]
+    path.write_text(full + cut)
+    with caplog.at_level(logging.WARNING, logger="orchestration.campaign.ledger"):
+        with Ledger(tmp_path) as led:
+            led.append(_row(4))
+    assert "half-written line" in caplog.text
+    assert path.read_text() == full + json.dumps(_row(4)) + "\n"
+    assert [r["case_id"] for r in read_rows(path)] == ["c0", "c1", "c2", "c4"]
+    assert (tmp_path / FRAGMENTS).read_text() == cut + "\n"
+    assert repair(path) == b""  # a whole ledger is left alone
+
+
+def test_ledger_of_one_half_line_is_emptied(tmp_path):
+    path = tmp_path / RESULTS
+    path.write_text('{"case_id": "c0", "outc')
+    assert repair(path) == b'{"case_id": "c0", "outc'
+    assert path.read_bytes() == b""
+
+
+def test_reading_skips_and_reports_invalid_lines(tmp_path, caplog):
+    path = tmp_path / RESULTS
+    path.write_text(json.dumps(_row(0)) + "\nnot json\n[1, 2]\n" + json.dumps(_row(1)) + "\n")
+    with caplog.at_level(logging.WARNING, logger="orchestration.campaign.ledger"):
+        rows = read_rows(path)
+    assert [r["case_id"] for r in rows] == ["c0", "c1"]
+    assert "line 2 is not a result row" in caplog.text and "line 3 is not a result row" in caplog.text
+
+
+def test_resume_key_changes_with_every_setting_that_changes_a_row(tmp_path, monkeypatch):
+    base = _spec(tmp_path)
+    key = resume_key(base, "fmu-a")
+    text = SPEC.format(t_stop=0.3, rho="[1.0, 0.6]")
+    others = [parse_spec(text.replace("t_settle = 0.2", "t_settle = 0.1")),
+              parse_spec(text.replace("t_settle = 0.2", 't_settle = 0.2\nmetrics = ["iae"]'))]
+    assert all(resume_key(s, "fmu-a") != key for s in others)
+    assert resume_key(base, "fmu-b") != key
+    assert resume_key(base, "fmu-a", code="other-code") != key
+    assert resume_key(parse_spec(text), "fmu-a") == key  # the same spec from elsewhere resumes
+
+
+def test_code_version_covers_the_code_that_runs_a_case():
+    mods = set(case_mod.RESULT_MODULES)
+    assert {"orchestration.fmi.master", "orchestration.study.scenario", "orchestration.study.results",
+            "orchestration.campaign.case"} <= mods
+    assert len(case_mod.code_version()) == 12
+
+
+# ----------------------------------------------------------------------------- spec vs the FMUs
+BAD = """
+[campaign]
+name = "bad"
+t_stop = 1.0
+h = 0.001
+{base}
+[[vary]]
+name = "{axis}"
+targets = {targets}
+values = {values}
+"""
+
+
+@pytest.mark.fmu
+@pytest.mark.parametrize("targets, values, base, message", [
+    ('["controller.nosuch_param"]', "[1.0]", "",
+     r"bad\.toml: \[\[vary\]\] #1 \('ax'\) target 'controller.nosuch_param': controller.nosuch_param is not a "
+     r"parameter of the controller FMU \(EventTriggeredController.fmu\)"),
+    ('["controller.mu_*"]', '["high", "low"]', "",
+     r"bad\.toml: \[\[vary\]\] #1 \('ax'\) value 'high': value 'high' for controller.mu_1 is a str; the FMU "
+     r"parameter is Real, so it must be a number"),
+    ('["controller.mu_*"]', "[0.3, 2.0]", "",
+     r"bad\.toml: axis 'ax', case ax=2.0: controller parameter mu_1 = 2.0 is outside the valid range \(0, 1\)"),
+    ('["controller.mu_*"]', "[0.3, 0.6]", "",  # s1 = 5 needs s2/(1 - mu) < 5: mu = 0.6 gives 5
+     r"case ax=0.6: controller parameter s1_1 = 5.0 is outside the valid range \(s2/\(1 - mu\), inf\) = \(5, inf\)"),
+    ('["controller.scheme"]', '["FTCFB", "PID"]', "",
+     r"axis 'ax', case ax='PID': controller parameter scheme = 'PID' is outside the valid range \('FTCFB', 'CFB', 'DSC'\)"),
+    ('["controller.n_sub"]', "[1, 2.5]", "",
+     r"value 2.5 for controller.n_sub is a float; the FMU parameter is Integer, so it must be an integer"),
+    ('["plant.rho_1"]', "[0.5]", "[base]\nplant = { rho7 = 1.0 }",
+     r"\[base\]: plant.rho7 is not a parameter of the plant FMU \(QuadrotorPlant.fmu\); close names: rho_"),
+    ('["plant.rho_1"]', "[0.5]", "[base]\nplant = { d_scale = -1.0 }",
+     r"\[base\], case ax=0.5: plant parameter d_scale = -1.0 is outside the valid range \[0, inf\)"),
+    ('["plant.rho_1"]', "[1.5]", "",
+     r"axis 'ax', case ax=1.5: plant parameter rho_1 = 1.5 is outside the valid range \(0, 1\]"),
+    ('["controller.internal_reference"]', "[1]", "",
+     r"value 1 for controller.internal_reference is a int; the FMU parameter is Boolean, so it must be true or false"),
+])
+def test_spec_is_checked_against_the_fmus_before_running(fmu_dir, tmp_path, targets, values, base, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(BAD.format(axis="ax", targets=targets, values=values, base=base))
+    with pytest.raises(SpecError, match=message):
+        check_against_fmus(load_spec(path), _fmus(fmu_dir))
+
+
+@pytest.mark.fmu
+def test_shipped_specs_pass_the_fmu_check(fmu_dir):
+    root = Path(__file__).resolve().parents[1] / "campaigns"
+    specs = sorted(root.glob("*.toml"))
+    assert len(specs) >= 4
+    for path in specs:
+        spec = load_spec(path)
+        assert len(check_against_fmus(spec, _fmus(fmu_dir))) == len(spec.cases()) > 0
+
+
+@pytest.mark.fmu
+def test_bad_spec_runs_nothing_and_writes_nothing(fmu_dir, tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(BAD.format(axis="ax", targets='["controller.nosuch_param"]', values="[1.0]", base=""))
+    with pytest.raises(SpecError):
+        run_campaign(load_spec(path), tmp_path / "out", fmu_dir=fmu_dir, n_workers=1, quiet=True)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"n_workers": -1}, r"--workers \(n_workers\) = -1 is outside the valid range \(integers >= 1\)"),
+    ({"n_workers": 0}, r"--workers \(n_workers\) = 0 is outside"),
+    ({"max_cases": 0}, r"--max-cases \(max_cases\) = 0 is outside"),
+])
+def test_bad_arguments_are_refused_before_anything_runs(tmp_path, kw, message):
+    with pytest.raises(CampaignError, match=message):
+        run_campaign(_spec(tmp_path), tmp_path / "out", fmu_dir=tmp_path / "nofmus", quiet=True, **kw)
+    assert not (tmp_path / "nofmus").exists()
+
+
+def test_output_that_is_a_file_is_refused(tmp_path):
+    (tmp_path / "out").write_text("x")
+    with pytest.raises(CampaignError, match=r"output folder \(-o\) '.*out' is an existing file"):
+        run_campaign(_spec(tmp_path), tmp_path / "out", fmu_dir=tmp_path / "nofmus", quiet=True)
 
 
 # ----------------------------------------------------------------------------- campaigns (FMU tier)
@@ -98,7 +267,7 @@ def _blobs(fmu_dir):
 def _single(spec, case, fmu_dir):
     payload = {"id": case.id, "axes": case.axes, "plant": case.plant, "controller": case.controller}
     return run_case(payload, t_stop=spec.t_stop, h=spec.h, t_settle=spec.t_settle, metrics=spec.metrics,
-                    fmu_blobs=_blobs(fmu_dir))
+                    fmu_blobs=_blobs(fmu_dir), token="single")
 
 
 def _same_metrics(a, b):
@@ -108,43 +277,74 @@ def _same_metrics(a, b):
     assert a["outcome"] == b["outcome"]
 
 
+def _leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith((case_mod.FOLDER_PREFIX, "fmuinst_")))
+
+
+@pytest.fixture
+def private_tmp(tmp_path, monkeypatch):
+    """A temp folder of this test's own, for the campaign's parent and (through TMPDIR) its workers."""
+    folder = tmp_path / "tmp"
+    folder.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    return folder
+
+
 @pytest.mark.fmu
-def test_small_campaign_complete_and_consistent_with_single_runs(fmu_dir, tmp_path):
+def test_small_campaign_complete_consistent_and_leaves_no_fmu_copies(fmu_dir, tmp_path, private_tmp):
     spec = _spec(tmp_path)
     rows = run_campaign(spec, tmp_path / "out", fmu_dir=fmu_dir, n_workers=2, quiet=True)
+    assert _leftovers(private_tmp) == []  # the workers' FMU copies and extractions are gone
     cases = spec.cases()
     assert [r["case_id"] for r in rows] == [c.id for c in cases]
     assert len(read_results(tmp_path / "out")) == 4
-    assert len({r["worker_pid"] for r in rows}) >= 1
     for case in cases[:2]:
         _same_metrics(next(r for r in rows if r["case_id"] == case.id), _single(spec, case, fmu_dir))
     report = summarise(spec, rows, tmp_path / "out")
     assert (tmp_path / "out" / "summary.md").exists() and (tmp_path / "out" / "success_map.png").stat().st_size > 0
     assert sum(report["counts"].values()) == 4
+    assert not [p for p in (tmp_path / "out").iterdir() if ".tmp" in p.name]
+
+
+def kill_own_worker_once(case, *, marker, victim, **kw):
+    """A runner whose worker process SIGKILLs itself the first time it gets case `victim`
+    (the marker file records the killed pid), and runs every case normally otherwise."""
+    if case["id"] == victim and not os.path.exists(marker):
+        with open(marker, "w") as fh:
+            fh.write(str(os.getpid()))
+        os.kill(os.getpid(), signal.SIGKILL)
+    return run_case(case, **kw)
 
 
 @pytest.mark.fmu
-def test_killed_worker_loses_nothing(fmu_dir, tmp_path):
-    """One worker is SIGKILLed while cases run; the nanny replaces it, its case is rescheduled,
-    and every case ends with the same result as a single run."""
-    spec = _spec(tmp_path, t_stop=1.5, rho="[1.0, 0.9, 0.8]")
-    killed = []
+def test_killed_worker_case_is_rescheduled_and_finishes(fmu_dir, tmp_path, private_tmp):
+    """Deterministic: the victim case kills its worker while in flight; the scheduler reschedules
+    it, it finishes on another worker process, the ledger has it once, with the result of a
+    single run, and no other case is affected."""
+    spec = _spec(tmp_path, t_stop=0.5, rho="[1.0, 0.8]")
+    victim = spec.cases()[1]
+    marker = tmp_path / "killed.pid"
+    seen = {}
 
-    def kill_one(client):
-        def later():
-            time.sleep(1.5)  # cases are running by now (each takes about 1 s of wall time)
-            pids = client.run(os.getpid)
-            pid = sorted(pids.values())[0]
-            os.kill(pid, signal.SIGKILL)
-            killed.append(pid)
-        threading.Thread(target=later, daemon=True).start()
+    def grab_scheduler(client):
+        seen["scheduler"] = client.cluster.scheduler  # the LocalCluster's scheduler runs in this process
 
-    rows = run_campaign(spec, tmp_path / "out", fmu_dir=fmu_dir, n_workers=2, quiet=True, on_started=kill_one)
-    assert killed, "the worker was not killed"
-    assert len(rows) == len(spec.cases()) == 6
+    runner = functools.partial(kill_own_worker_once, marker=str(marker), victim=victim.id)
+    rows = run_campaign(spec, tmp_path / "out", fmu_dir=fmu_dir, n_workers=2, quiet=True, runner=runner,
+                        on_started=grab_scheduler)
+    killed = int(marker.read_text())
+    lines = read_results(tmp_path / "out")
+    assert sorted(r["case_id"] for r in lines) == sorted(c.id for c in spec.cases())  # each case once
+    row = next(r for r in rows if r["case_id"] == victim.id)
+    assert row["outcome"] != "failed" and row["worker_pid"] != killed
+    # the scheduler's own record: the victim was processing when its worker died, then ran again
+    story = [t for t in seen["scheduler"].transition_log if victim.id in str(t[0])]
+    starts = [t for t in story if t[2] == "processing"]
+    assert len(starts) == 2, story
+    assert any(t[1] == "processing" and t[2] == "released" and "worker" in str(t[4]) for t in story), story
     assert all(r["outcome"] != "failed" for r in rows)
-    case = spec.cases()[0]
-    _same_metrics(next(r for r in rows if r["case_id"] == case.id), _single(spec, case, fmu_dir))
+    _same_metrics(row, _single(spec, victim, fmu_dir))
+    assert _leftovers(private_tmp) == []  # the killed worker's FMU copy went with the run folder
 
 
 def crash_on_low_rho(case, **kw):
@@ -155,40 +355,149 @@ def crash_on_low_rho(case, **kw):
 
 
 @pytest.mark.fmu
-def test_case_that_crashes_its_worker_is_recorded_failed(fmu_dir, tmp_path):
+def test_case_that_crashes_its_worker_is_recorded_failed_and_retried_on_resume(fmu_dir, tmp_path):
     spec = _spec(tmp_path)
-    rows = run_campaign(spec, tmp_path / "out", fmu_dir=fmu_dir, n_workers=2, quiet=True, runner=crash_on_low_rho)
+    out = tmp_path / "out"
+    rows = run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True, runner=crash_on_low_rho)
     assert len(rows) == 4
     for r in rows:
         if r["rho"] == 0.6:
-            assert r["outcome"] == "failed" and "worker crashed" in r["message"]
+            assert r["outcome"] == "failed" and "worker crashed running this case 3 times" in r["message"]
         else:
             assert r["outcome"] != "failed"
+    # a failed case has no result: the next run runs it (and only it) again
+    rows = run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True)
+    assert all(r["outcome"] != "failed" for r in rows)
+    lines = read_results(out)
+    assert len(lines) == 4 + 2
+    assert sorted(r["case_id"] for r in lines[4:]) == sorted(r["case_id"] for r in lines[:4] if r["outcome"] == "failed")
 
 
 @pytest.mark.fmu
-def test_interrupted_campaign_resumes_without_rerunning(fmu_dir, tmp_path):
+def test_resume_runs_only_the_rest_even_after_a_half_written_line(fmu_dir, tmp_path):
+    """A rerun skips the finished cases; a ledger cut mid-line by a hard stop (the issue's report:
+    the next row was glued to the fragment, 7 of 8 cases) loses no case either."""
     spec = _spec(tmp_path)
     out = tmp_path / "out"
     first = run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True, max_cases=2)
     assert len(first) == 2
-    before = (out / RESULTS).read_text().splitlines()
+    path = out / RESULTS
+    before = path.read_text().splitlines()
+    path.write_text("\n".join(before) + "\n" + before[0][:40])  # a third row, cut short
     rows = run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True)
-    lines = (out / RESULTS).read_text().splitlines()
+    lines = path.read_text().splitlines()
     assert len(rows) == 4 and len(lines) == 4
     assert lines[:2] == before  # the finished cases were neither rerun nor rewritten
     assert {json.loads(x)["case_id"] for x in lines} == {c.id for c in spec.cases()}
+    assert (out / FRAGMENTS).read_text() == before[0][:40] + "\n"
 
 
 @pytest.mark.fmu
-def test_results_of_other_fmu_code_are_not_reused(fmu_dir, tmp_path):
-    """Rows written by FMUs built from other code do not count as finished: the cases run again."""
+def test_rows_of_other_settings_are_not_reused(fmu_dir, tmp_path):
+    """Rows written under another resume key (here another t_settle; the key's other parts are
+    checked in test_resume_key_changes_with_every_setting_that_changes_a_row) do not count as
+    finished: every case runs again, and the old rows stay."""
     spec = _spec(tmp_path)
     out = tmp_path / "out"
-    run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True, max_cases=2)
-    path = out / RESULTS
-    stale = [dict(json.loads(x), fmu_version="older-code") for x in path.read_text().splitlines()]
-    path.write_text("".join(json.dumps(r) + "\n" for r in stale))
-    rows = run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True)
-    assert len(rows) == 4 and all(r["fmu_version"] != "older-code" for r in rows)
-    assert len(path.read_text().splitlines()) == 2 + 4  # the old rows stay, nothing is deleted
+    old = run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True, max_cases=1)
+    text = (tmp_path / "small.toml").read_text().replace("t_settle = 0.2", "t_settle = 0.25")
+    (tmp_path / "small.toml").write_text(text)
+    rows = run_campaign(load_spec(tmp_path / "small.toml"), out, fmu_dir=fmu_dir, n_workers=2, quiet=True)
+    assert len(rows) == 4 and len(read_results(out)) == 1 + 4
+    assert old[0]["resume_key"] not in {r["resume_key"] for r in rows}
+    again = next(r for r in rows if r["case_id"] == old[0]["case_id"])
+    assert again["max_abs_after_z"] != old[0]["max_abs_after_z"]  # the new window, not the old row
+
+
+# ----------------------------------------------------------------------------- Ctrl-C of the real command
+SIGINT_SPEC = """
+[campaign]
+name = "sigint"
+t_stop = 1.0
+h = 0.001
+t_settle = 0.5
+
+[[vary]]
+name = "mu"
+targets = ["controller.mu_*"]
+values = [0.1, 0.2, 0.4, 0.5]
+"""
+SIGINT_TRIES = int(os.environ.get("QUADFMU_SIGINT_TRIES", "3"))  # 10 for the benchmark in the README
+SIGINT_LATEST = float(os.environ.get("QUADFMU_SIGINT_LATEST", "12"))  # s, latest SIGINT: about a whole run
+
+
+def _quadfmu() -> str:
+    exe = Path(sys.executable).with_name("quadfmu")
+    return str(exe) if exe.exists() else "quadfmu"
+
+
+def _gone(pgid: int, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def _check_files(out: Path, n_cases: int) -> list[dict]:
+    """No truncated file under a final name: every ledger line whole, every derived file complete."""
+    assert not list(out.glob(".*tmp*")), "a temporary file was left behind"
+    assert not (out / FRAGMENTS).exists(), "a ledger line was cut"
+    rows = []
+    if (out / RESULTS).exists():
+        data = (out / RESULTS).read_bytes()
+        assert data == b"" or data.endswith(b"\n")
+        rows = [json.loads(line) for line in data.splitlines()]
+    ids = [r["case_id"] for r in rows]
+    assert len(ids) == len(set(ids)), "a case is in the ledger twice"
+    if (out / "results.csv").exists():
+        with open(out / "results.csv", newline="") as fh:
+            assert len(list(csv.DictReader(fh))) == n_cases
+    if (out / "summary.md").exists():
+        assert (out / "summary.md").read_text().rstrip().endswith("Raw rows: results.jsonl / results.csv.")
+    for png in out.glob("*.png"):
+        assert png.read_bytes().endswith(b"IEND\xaeB`\x82"), f"{png.name} is truncated"
+    return rows
+
+
+@pytest.mark.fmu
+def test_ctrl_c_of_the_real_command_loses_nothing_and_a_rerun_completes(fmu_dir, tmp_path):
+    """SIGINT to the command's whole process group (as a terminal's Ctrl-C) after a random delay:
+    exit 130 within seconds, no process left, no truncated file, no case twice; the rerun ends
+    with every case once."""
+    spec_path = tmp_path / "sigint.toml"
+    spec_path.write_text(SIGINT_SPEC)
+    n_cases = len(load_spec(spec_path).cases())
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    rng = random.Random(int(os.environ.get("QUADFMU_SIGINT_SEED", "1")))
+    report = []
+    for k in range(SIGINT_TRIES):
+        out = tmp_path / f"out{k}"
+        cmd = [_quadfmu(), "--fmu-dir", str(fmu_dir), "campaign", str(spec_path), "-o", str(out), "--workers", "2"]
+        delay = rng.uniform(0.5, SIGINT_LATEST)
+        p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, env=env)
+        try:
+            p.wait(timeout=delay)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGINT)
+        t0 = time.monotonic()
+        output = p.communicate(timeout=60)[0].decode()
+        stop_s = time.monotonic() - t0
+        assert p.returncode in (130, 0), output
+        assert "Traceback" not in output, output
+        if p.returncode == 130:
+            assert "interrupted" in output and stop_s < 15, (stop_s, output)
+        assert _gone(p.pid, 10), "a process of the campaign outlived it"
+        before = _check_files(out, n_cases)
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=180)
+        assert r.returncode == 0, r.stdout + r.stderr
+        after = _check_files(out, n_cases)
+        assert sorted(x["case_id"] for x in after) == sorted(c.id for c in load_spec(spec_path).cases())
+        assert after[:len(before)] == before  # the interrupted run's rows are kept as they were
+        report.append((round(delay, 2), p.returncode, round(stop_s, 2), len(before)))
+    assert _leftovers(tmp_path) == []
+    print("SIGINT tries (delay s, exit code, s to exit, cases kept):", report)

@@ -7,6 +7,9 @@
 - tradeoff.png: transmissions against position error, coloured by the first axis.
 - summary.md: the table of cases, and per line of severity.png the first axis value at which
   the controller stops coping (the first case that does not converge).
+
+Every file is written to a temporary name and renamed into place (study.results.atomic_path),
+so an interrupted run never leaves a truncated file under a final name.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ from typing import Any, Sequence
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
+from ..study.results import atomic_path, savefig_atomic, write_text_atomic
 from .spec import CampaignSpec
 
 OUTCOME_COLOURS = {"converged": "#2ca02c", "bounded": "#dbb40c", "diverged": "#d62728",
@@ -36,7 +40,7 @@ def total_transmissions(row) -> int | None:
 
 def write_results_csv(rows: Sequence[dict], path: Path) -> Path:
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    with open(path, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         for r in rows:
@@ -167,7 +171,7 @@ def summarise(spec: CampaignSpec, rows, out_dir, *, dpi: int = 150) -> dict[str,
     files = [write_results_csv(rows, out / "results.csv")]
     for name, fn in (("severity", plot_severity), ("success_map", plot_success_map), ("tradeoff", plot_tradeoff)):
         path = out / f"{name}.png"
-        fn(spec, rows).savefig(path, dpi=dpi)
+        savefig_atomic(fn(spec, rows), path, dpi=dpi)
         files.append(path)
     coping = stops_coping(spec, rows)
     axes = [a.name for a in spec.axes]
@@ -192,6 +196,6 @@ def summarise(spec: CampaignSpec, rows, out_dir, *, dpi: int = 150) -> dict[str,
             "-" if tx is None else str(tx), "-" if r.get("t_end") is None else f"{r['t_end']:.4g}"]) + " |")
     lines += ["", "Figures: [severity.png](severity.png), [success_map.png](success_map.png), "
               "[tradeoff.png](tradeoff.png). Raw rows: results.jsonl / results.csv."]
-    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / "summary.md", "\n".join(lines) + "\n")
     files.append(out / "summary.md")
     return {"files": [str(f) for f in files], "stops_coping": coping, "counts": counts}

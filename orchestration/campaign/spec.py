@@ -7,7 +7,7 @@
     mode = "grid"          # or "random"
     samples = 20           # random mode: number of cases
     seed = 1               # random mode
-    t_settle = 12.0        # s, start of the "after convergence" window
+    t_settle = 12.0        # s, start of the "after convergence" window, in [0, t_stop)
     metrics = ["max_abs_after", "iae", "transmissions"]   # per-channel keys of results.channel_metrics
 
     [base]                 # fixed overrides for every case, FMU parameter names
@@ -24,22 +24,42 @@
 Targets name FMU parameters as `plant.NAME` or `controller.NAME`; `plant.b_amp_*` expands to
 every channel. Each case gets a stable id from its parameter values, so an interrupted campaign
 resumes by skipping the ids it already has.
+
+`parse_spec` checks the spec on its own (fields, types, ranges of the campaign settings);
+`check_against_fmus` checks it against the built FMUs before any case runs: every target and
+[base] entry must be a parameter of the FMU's modelDescription, every value must have that
+parameter's FMI type, and every case must pass the core's own parameter validation
+(PlantParameters / ControllerParameters, the same checks the FMUs run at initialization).
 """
 from __future__ import annotations
 
+import difflib
 import hashlib
 import itertools
 import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
 MODES = ("grid", "random")
 COMPONENTS = ("plant", "controller")
+# the per-channel keys of orchestration.study.results.channel_metrics (tests/test_campaign.py
+# checks that the two agree)
+METRICS = ("max_abs_after", "rms_after", "iae", "ise", "transmissions", "min_inter_event",
+           "mean_inter_event", "n_tx_final")
+_CAMPAIGN_KEYS = {"name", "t_stop", "h", "mode", "samples", "seed", "t_settle", "metrics"}
+_AXIS_KEYS = {"name", "targets", "values", "low", "high", "scale"}
+_NO_LIMIT = 1e300  # the modelDescription's stand-in for an infinite limit (fmu_common.tables)
+
+
+class SpecError(ValueError):
+    """A campaign spec that cannot run; the message names the file, the field, the value and
+    what is valid."""
 
 
 @dataclass(frozen=True)
@@ -103,6 +123,10 @@ class CampaignSpec:
                           "plant": plant, "controller": controller}, sort_keys=True, default=str)
         return Case(hashlib.sha1(key.encode()).hexdigest()[:12], axes, plant, controller)
 
+    def settings(self) -> dict[str, Any]:
+        """The campaign settings, besides a case's parameters, that change its result row."""
+        return {"t_stop": self.t_stop, "h": self.h, "t_settle": self.t_settle, "metrics": list(self.metrics)}
+
 
 def _expand(target: str) -> list[tuple[str, str]]:
     comp, dot, name = target.partition(".")
@@ -115,75 +139,246 @@ def _expand(target: str) -> list[tuple[str, str]]:
 
 def _default(comp: str, name: str) -> float:
     """Default value of an FMU parameter (flat name) from the core's parameter dataclass."""
-    from controller_fmu.parameters import ControllerParameters
-    from plant_fmu.parameters import PlantParameters
-
-    params = PlantParameters() if comp == "plant" else ControllerParameters()
+    params = _dataclass(comp)()
     if hasattr(params, name):
         return getattr(params, name)
     base, _, idx = name.rpartition("_")
-    if hasattr(params, base) and idx.isdigit():
+    if hasattr(params, base) and idx.isdigit() and int(idx) >= 1:
         return getattr(params, base)[int(idx) - 1]
     raise KeyError(f"{comp} has no parameter {name!r}")
 
 
-def _need(table: dict, key: str, kind, where: str):
-    if key not in table:
-        raise ValueError(f"campaign spec: {where} needs '{key}'")
-    value = table[key]
-    if not isinstance(value, kind):
-        raise ValueError(f"campaign spec: {where}.{key} = {value!r} must be {getattr(kind, '__name__', kind)}")
-    return value
+def _dataclass(comp: str):
+    from controller_fmu.parameters import ControllerParameters
+    from plant_fmu.parameters import PlantParameters
+
+    return PlantParameters if comp == "plant" else ControllerParameters
+
+
+class _Checker:
+    """Builds SpecErrors that start with the spec file."""
+
+    def __init__(self, source: str):
+        self.where = f"campaign spec {source}" if source else "campaign spec"
+
+    def error(self, text: str) -> SpecError:
+        return SpecError(f"{self.where}: {text}")
+
+    def need(self, table: dict, key: str, kinds: tuple, what: str, where: str):
+        if key not in table:
+            raise self.error(f"{where} needs '{key}' ({what})")
+        value = table[key]
+        if not isinstance(value, kinds) or isinstance(value, bool) and bool not in kinds:
+            raise self.error(f"{where} {key} = {value!r} must be {what}")
+        return value
+
+    def unknown(self, table: dict, known: set, where: str) -> None:
+        extra = sorted(set(table) - known)
+        if extra:
+            hints = [f"{k!r} (did you mean {m[0]!r}?)" if (m := difflib.get_close_matches(k, known, 1)) else repr(k)
+                     for k in extra]
+            raise self.error(f"{where} has unknown key(s) {', '.join(hints)}; valid keys: {sorted(known)}")
 
 
 def parse_spec(text: str, *, source: str = "") -> CampaignSpec:
-    """Parse and check a campaign spec; ValueError names the field, its value and what is valid."""
-    data = tomllib.loads(text)
-    camp = data.get("campaign", {})
-    name = _need(camp, "name", str, "[campaign]")
-    t_stop = float(_need(camp, "t_stop", (int, float), "[campaign]"))
-    h = float(_need(camp, "h", (int, float), "[campaign]"))
+    """Parse and check a campaign spec; SpecError (a ValueError) names the file, the field, its
+    value and what is valid."""
+    ck = _Checker(source)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ck.error(f"not valid TOML: {e}") from None
+    ck.unknown(data, {"campaign", "base", "vary"}, "the file")
+    camp = data.get("campaign")
+    if not isinstance(camp, dict):
+        raise ck.error("needs a [campaign] table with name, t_stop and h")
+    ck.unknown(camp, _CAMPAIGN_KEYS, "[campaign]")
+    number = (int, float)
+    name = ck.need(camp, "name", (str,), "a string", "[campaign]")
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
+        raise ck.error(f"[campaign] name = {name!r} must use only letters, digits, '_', '.' and '-'")
+    t_stop = float(ck.need(camp, "t_stop", number, "a number of seconds", "[campaign]"))
+    h = float(ck.need(camp, "h", number, "a number of seconds", "[campaign]"))
     if not (math.isfinite(t_stop) and t_stop > 0):
-        raise ValueError(f"campaign spec: t_stop = {t_stop!r} s is outside (0, inf)")
+        raise ck.error(f"[campaign] t_stop = {t_stop!r} s is outside the valid range (0, inf)")
     if not (math.isfinite(h) and 0 < h <= t_stop):
-        raise ValueError(f"campaign spec: h = {h!r} s is outside (0, t_stop]")
+        raise ck.error(f"[campaign] h = {h!r} s is outside the valid range (0, t_stop] = (0, {t_stop:g}]")
+    t_settle = float(ck.need(camp, "t_settle", number, "a number of seconds", "[campaign]")
+                     if "t_settle" in camp else min(12.0, 0.5 * t_stop))
+    if not (math.isfinite(t_settle) and 0 <= t_settle < t_stop):
+        raise ck.error(f"[campaign] t_settle = {t_settle!r} s is outside the valid range [0, t_stop) = [0, {t_stop:g})")
     mode = camp.get("mode", "grid")
     if mode not in MODES:
-        raise ValueError(f"campaign spec: mode = {mode!r} is not one of {MODES}")
-    samples = int(camp.get("samples", 0))
+        raise ck.error(f"[campaign] mode = {mode!r} is not one of {MODES}")
+    samples = ck.need(camp, "samples", (int,), "an integer", "[campaign]") if "samples" in camp else 0
     if mode == "random" and samples < 1:
-        raise ValueError(f"campaign spec: samples = {samples!r} must be >= 1 in random mode")
+        raise ck.error(f"[campaign] samples = {samples!r} is outside the valid range (integers >= 1) in random mode")
+    seed = ck.need(camp, "seed", (int,), "an integer", "[campaign]") if "seed" in camp else 0
+    metrics = camp.get("metrics", list(CampaignSpec.metrics))
+    if not isinstance(metrics, list) or not metrics or any(m not in METRICS for m in metrics):
+        raise ck.error(f"[campaign] metrics = {metrics!r}: each must be one of {METRICS}")
+
+    raw_axes = data.get("vary", [])
+    if not isinstance(raw_axes, list) or not raw_axes:
+        raise ck.error("at least one [[vary]] axis is needed")
     axes = []
-    for k, raw in enumerate(data.get("vary", []), start=1):
+    for k, raw in enumerate(raw_axes, start=1):
         where = f"[[vary]] #{k}"
-        ax_name = _need(raw, "name", str, where)
-        targets = tuple(_need(raw, "targets", list, where))
+        ax_name = ck.need(raw, "name", (str,), "a string", where)
+        where = f"[[vary]] #{k} ({ax_name!r})"
+        ck.unknown(raw, _AXIS_KEYS, where)
+        targets = ck.need(raw, "targets", (list,), "a list of 'plant.NAME' / 'controller.NAME' strings", where)
+        if not targets:
+            raise ck.error(f"{where} has an empty 'targets' list")
         for t in targets:
-            _expand(t)
-        values = tuple(raw["values"]) if "values" in raw else None
+            if not isinstance(t, str):
+                raise ck.error(f"{where} target {t!r} must be a string like plant.NAME or controller.NAME")
+            try:
+                _expand(t)
+            except ValueError as e:
+                raise ck.error(f"{where}: {e}") from None
+        values = ck.need(raw, "values", (list,), "a list", where) if "values" in raw else None
         low, high = raw.get("low"), raw.get("high")
+        scale = raw.get("scale", False)
+        if not isinstance(scale, bool):
+            raise ck.error(f"{where} scale = {scale!r} must be true or false")
         if values is None and (mode == "grid" or low is None or high is None):
-            raise ValueError(f"campaign spec: {where} ({ax_name}) needs 'values'"
-                             + ("" if mode == "grid" else " or 'low' and 'high'"))
+            raise ck.error(f"{where} needs 'values'" + ("" if mode == "grid" else " or 'low' and 'high'"))
         if values is not None and not values:
-            raise ValueError(f"campaign spec: {where} ({ax_name}) has an empty 'values' list")
-        if values is None and not float(low) < float(high):
-            raise ValueError(f"campaign spec: {where} ({ax_name}) low = {low!r} must be < high = {high!r}")
-        axes.append(Axis(ax_name, targets, values, None if low is None else float(low),
-                         None if high is None else float(high), bool(raw.get("scale", False))))
-    if not axes:
-        raise ValueError("campaign spec: at least one [[vary]] axis is needed")
+            raise ck.error(f"{where} has an empty 'values' list")
+        if values is None:
+            for key, v in (("low", low), ("high", high)):
+                if not isinstance(v, number) or isinstance(v, bool) or not math.isfinite(v):
+                    raise ck.error(f"{where} {key} = {v!r} must be a finite number")
+            if not low < high:
+                raise ck.error(f"{where} low = {low!r} must be < high = {high!r}")
+        if scale and values is not None:
+            bad = [v for v in values if not isinstance(v, number) or isinstance(v, bool)]
+            if bad:
+                raise ck.error(f"{where} value {bad[0]!r}: scale = true needs numbers (factors of the defaults)")
+        if values is not None and len({json.dumps(v, sort_keys=True) for v in values}) != len(values):
+            raise ck.error(f"{where} values {values!r} repeat a value")
+        axes.append(Axis(ax_name, tuple(targets), None if values is None else tuple(values),
+                         None if low is None else float(low), None if high is None else float(high), scale))
     names = [a.name for a in axes]
     if len(set(names)) != len(names):
-        raise ValueError(f"campaign spec: axis names {names} must be unique")
+        raise ck.error(f"axis names {names} must be unique")
     base = data.get("base", {})
+    if not isinstance(base, dict):
+        raise ck.error("[base] must be a table with plant = {...} and controller = {...}")
+    ck.unknown(base, set(COMPONENTS), "[base]")
+    for comp in COMPONENTS:
+        if not isinstance(base.get(comp, {}), dict):
+            raise ck.error(f"[base] {comp} = {base[comp]!r} must be a table of NAME = value")
     return CampaignSpec(name=name, t_stop=t_stop, h=h, axes=tuple(axes), mode=mode, samples=samples,
-                        seed=int(camp.get("seed", 0)), t_settle=float(camp.get("t_settle", 12.0)),
-                        metrics=tuple(camp.get("metrics", CampaignSpec.metrics)),
+                        seed=seed, t_settle=t_settle, metrics=tuple(metrics),
                         base_plant=dict(base.get("plant", {})), base_controller=dict(base.get("controller", {})),
                         source=source)
 
 
 def load_spec(path: str | Path) -> CampaignSpec:
     path = Path(path)
-    return parse_spec(path.read_text(), source=str(path))
+    try:
+        text = path.read_text()
+    except (FileNotFoundError, IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
+        raise SpecError(f"campaign spec {path}: cannot be read ({type(e).__name__}: "
+                        f"{getattr(e, 'strerror', None) or e})") from None
+    return parse_spec(text, source=str(path))
+
+
+# ----------------------------------------------------------------------------- against the FMUs
+_PY_TYPES = {"Real": (int, float), "Integer": (int,), "Boolean": (bool,), "String": (str,)}
+_TYPE_WORDS = {"Real": "a number", "Integer": "an integer", "Boolean": "true or false", "String": "a string"}
+
+
+def fmu_parameters(fmu_paths: Mapping[str, Path | str]) -> dict[str, dict[str, Any]]:
+    """{component: {parameter name: fmpy ScalarVariable}} read from each FMU's modelDescription."""
+    from fmpy import read_model_description
+
+    return {comp: {v.name: v for v in read_model_description(str(path)).modelVariables
+                   if v.causality == "parameter"} for comp, path in fmu_paths.items()}
+
+
+def check_against_fmus(spec: CampaignSpec, fmu_paths: Mapping[str, Path | str]) -> list[Case]:
+    """Check every target, [base] entry and case of spec against the FMUs (fmu_paths maps
+    'plant' and 'controller' to the .fmu files) before anything runs; returns the cases.
+
+    Raises SpecError naming the spec file, the axis, the value and what is valid."""
+    ck = _Checker(spec.source)
+    params = fmu_parameters(fmu_paths)
+
+    def known(comp: str, name: str, where: str):
+        var = params[comp].get(name)
+        if var is None:
+            close = difflib.get_close_matches(name, params[comp], 3)
+            hint = f"close names: {', '.join(close)}" if close else "see `fmpy info` of the FMU for its parameters"
+            raise ck.error(f"{where}: {comp}.{name} is not a parameter of the {comp} FMU "
+                           f"({Path(fmu_paths[comp]).name}); {hint}")
+        return var
+
+    def typed(var, comp: str, value, where: str):
+        kinds = _PY_TYPES[var.type]
+        if not isinstance(value, kinds) or (isinstance(value, bool) and var.type != "Boolean"):
+            raise ck.error(f"{where}: value {value!r} for {comp}.{var.name} is a {type(value).__name__}; "
+                           f"the FMU parameter is {var.type}, so it must be {_TYPE_WORDS[var.type]}")
+        if var.type == "Real" and not math.isfinite(value) and abs(value) != math.inf:
+            raise ck.error(f"{where}: value {value!r} for {comp}.{var.name} must be a finite number")
+
+    # names first: a target the FMU does not have is refused whatever its values
+    for comp in COMPONENTS:
+        for name, value in getattr(spec, f"base_{comp}").items():
+            typed(known(comp, name, "[base]"), comp, value, f"[base] {comp}.{name}")
+    for k, ax in enumerate(spec.axes, start=1):
+        where = f"[[vary]] #{k} ({ax.name!r})"
+        for target in ax.targets:
+            for comp, name in _expand(target):
+                var = known(comp, name, f"{where} target {target!r}")
+                if ax.scale and var.type != "Real":
+                    raise ck.error(f"{where}: scale = true needs Real targets; {comp}.{name} is {var.type}")
+                if ax.values is not None and not ax.scale:
+                    for v in ax.values:
+                        typed(var, comp, v, f"{where} value {v!r}")
+                elif ax.values is None and var.type != "Real":
+                    raise ck.error(f"{where}: low/high draw real numbers; {comp}.{name} is {var.type}, "
+                                   f"so it needs 'values'")
+
+    cases = spec.cases()
+    owner = {(comp, name): ax.name for ax in spec.axes for t in ax.targets for comp, name in _expand(t)}
+    for case in cases:
+        for comp in COMPONENTS:
+            overrides = getattr(case, comp)
+            fields = {}
+            for name, value in overrides.items():
+                var = params[comp][name]
+                if var.type == "Real":
+                    value = float(value)
+                    if abs(value) >= _NO_LIMIT:  # as the FMU reads it (fmu_common.tables.collect)
+                        value = math.copysign(math.inf, value)
+                fields[name] = value
+            try:
+                _core_check(comp, fields)
+            except (ValueError, TypeError) as e:
+                m = re.search(r"parameter (\w+)", str(e))
+                culprit = owner.get((comp, m.group(1))) if m else None
+                if culprit is None and m and m.group(1) in overrides and m.group(1) in getattr(spec, f"base_{comp}"):
+                    culprit = "[base]"
+                # the axis (or [base]) that set the refused parameter; none when the refusal is
+                # of a combination with a parameter nobody set (e.g. s1 > s2/(1 - mu))
+                axis = "" if culprit is None else "[base], " if culprit == "[base]" else f"axis {culprit!r}, "
+                values = ", ".join(f"{a}={v!r}" for a, v in case.axes.items())
+                raise ck.error(f"{axis}case {values}: {e}") from None
+    return cases
+
+
+def _core_check(comp: str, overrides: dict) -> None:
+    """Build the core's parameter dataclass with the overrides it knows (its __post_init__
+    validates them, as the FMU does at initialization); FMU-only parameters (e.g. the
+    controller's internal_reference) are type-checked only."""
+    import dataclasses
+
+    from fmu_common.tables import replace_flat
+
+    cls = _dataclass(comp)
+    names = {f.name for f in dataclasses.fields(cls)}
+    known = {k: v for k, v in overrides.items() if k in names or k.rpartition("_")[0] in names}
+    replace_flat(cls(), known)
