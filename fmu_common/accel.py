@@ -28,6 +28,8 @@ log = logging.getLogger(__name__)
 
 DISABLE_ENV = "QUADFMU_NO_NUMBA"  # "1": run the kernels as plain Python
 CACHE_ENV = "QUADFMU_NUMBA_CACHE_DIR"  # cache root instead of the per-user cache folder
+# "1": leave numba's own locators alone (for `quadfmu bench`: what an FMU paid without ours)
+DEFAULT_LOCATORS_ENV = "QUADFMU_NUMBA_DEFAULT_LOCATORS"
 KERNEL_MODULES = ("controller_fmu.kernels", "plant_fmu.kernels")
 
 numba = None
@@ -90,7 +92,8 @@ if numba is not None:
     # first in numba's list (the list object is the one CacheImpl reads at each decoration).
     _locators = _caching.CacheImpl._locator_classes
     _locators[:] = [c for c in _locators if not getattr(c, "quadfmu_kernel_locator", False)]
-    _locators.insert(0, _KernelCacheLocator)
+    if os.environ.get(DEFAULT_LOCATORS_ENV, "").strip() in ("", "0"):
+        _locators.insert(0, _KernelCacheLocator)
 
 
 def helper(fn):

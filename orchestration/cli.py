@@ -161,31 +161,13 @@ def _table(results, sc: Scenario) -> str:
 
 
 def cmd_bench(args) -> int:
-    from .study.inprocess import run_inprocess
+    """Per-step cost side by side (floor, cores, FMUs, plain-Python kernels) and start-up times."""
+    from .bench import bench, format_report
 
-    sc = Scenario(t_stop=args.stop_time, h=args.step)
-    build(args.fmu_dir)
-    # what the in-process loop keeps (states, errors, held inputs), and every output
-    same = ([f"plant.{c}" for c in CHANNELS] + [f"controller.v1_{i}" for i in range(1, 7)]
-            + [f"controller.u_a_{i}" for i in range(1, 7)])
-    n = int(round(sc.t_stop / sc.h))
-    best = {}
-    for rep in range(args.repeat):
-        t0 = time.perf_counter()
-        run_inprocess(sc)
-        times = {"in-process cores": time.perf_counter() - t0}
-        for label, record in (("FMUs, same 18 signals", same), ("FMUs, all 80 outputs", None)):
-            t0 = time.perf_counter()
-            run_closed_loop(sc, fmu_dir=args.fmu_dir, build_missing=False, record=record)
-            times[label] = time.perf_counter() - t0
-        print(f"run {rep + 1}: " + ", ".join(f"{k} {v:.2f} s" for k, v in times.items()))
-        for k, v in times.items():
-            best[k] = min(best.get(k, v), v)
-    core = best["in-process cores"]
-    print(f"best of {args.repeat} ({sc.t_stop:g} s at h = {sc.h * 1e3:g} ms, {n} steps):")
-    for k, v in best.items():
-        extra = "" if k == "in-process cores" else f", ratio {v / core:.2f} (FMI layer adds {100 * (v / core - 1):.0f} %)"
-        print(f"  {k:24s} {v:6.2f} s  {v / n * 1e6:5.0f} us/step{extra}")
+    res = bench(fmu_dir=args.fmu_dir, t_stop=args.stop_time, h=args.step, repeat=args.repeat,
+                fallback=not args.no_fallback, startup=not args.no_startup,
+                log=lambda msg: print(msg, file=sys.stderr))
+    print(format_report(res))
     return 0
 
 
@@ -355,10 +337,13 @@ def make_parser() -> argparse.ArgumentParser:
     register_ssp(sub)
     register_container(sub)
 
-    k = sub.add_parser("bench", help="wall time through the FMUs vs the cores in-process")
+    k = sub.add_parser("bench", help="per-step cost: trivial-FMU floor, cores in-process, both FMUs, "
+                                     "plain-Python kernels; start-up cold and warm")
     k.add_argument("--stop-time", type=float, default=STOP_TIME)
     k.add_argument("--step", type=float, default=STEP)
     k.add_argument("--repeat", type=int, default=3)
+    k.add_argument("--no-fallback", action="store_true", help="skip the plain-Python kernels (d)")
+    k.add_argument("--no-startup", action="store_true", help="skip the start-up times")
     k.set_defaults(func=cmd_bench)
 
     from .fmi.reuse import run_count

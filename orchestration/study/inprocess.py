@@ -2,7 +2,8 @@
 
 The same sequencing as the Gauss-Seidel master (controller output at t_k from the state at t_k,
 plant over [t_k, t_k + h]) without any FMI layer: the reference for the benchmark and for the
-tests that check the FMUs add nothing to the numbers.
+tests that check the FMUs add nothing to the numbers. Each core gets its inputs as its adapter
+hands them over: tuples of Python floats (the values an FMU receives through fmi2SetReal).
 """
 from __future__ import annotations
 
@@ -30,11 +31,12 @@ def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
         t = k * h
         x = plant.x
         ref, ref_dot = paper_reference(t)
-        out = ctrl.evaluate(t, x[:6], x[6:], ref, ref_dot)
+        out = ctrl.evaluate(t, tuple(x[:6]), tuple(x[6:]), ref, ref_dot)
         eta[k] = x[:6]; v1[k] = out.v1; u_a[k] = out.u_a
         if k == n:
             break
         ctrl.commit(out)
         ctrl.advance(t, h, out)
-        plant.step(t, h, out.tau_T, out.u_a[:3], out.u_a[3:])
+        u = out.u_a.tolist()
+        plant.step(t, h, out.tau_T, (u[0], u[1], u[2]), (u[3], u[4], u[5]))
     return {"time": h * np.arange(n + 1), "eta": eta, "v1": v1, "u_a": u_a, "n_tx": ctrl.transmissions.copy()}
