@@ -208,23 +208,43 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_campaign(args) -> int:
-    """A fault campaign on dask.distributed; resumes by skipping the cases already finished."""
-    from .campaign.runner import run_campaign
+    """A fault campaign on dask.distributed; resumes by skipping the cases already finished.
+
+    Exit code 0 when every case asked for has a result, 1 when a case failed (no result: a rerun
+    retries it), 2 for a bad spec or argument (nothing runs), 130 on Ctrl-C (finished cases kept)."""
+    from .campaign.ledger import RESULTS
     from .campaign.report import summarise
+    from .campaign.runner import run_campaign
     from .campaign.spec import load_spec
 
     spec = load_spec(args.spec)
     out = Path(folder(args.output or str(Path("campaigns_out") / spec.name), option="--output/-o"))
-    rows = run_campaign(spec, out, fmu_dir=args.fmu_dir, scheduler=args.scheduler, n_workers=args.workers,
-                        quiet=args.quiet, max_cases=args.max_cases)
+    try:
+        rows = run_campaign(spec, out, fmu_dir=args.fmu_dir, scheduler=args.scheduler, n_workers=args.workers,
+                            quiet=args.quiet, max_cases=args.max_cases)
+    except KeyboardInterrupt:
+        log.error("campaign %s interrupted: every finished case is kept in %s; rerun the same command to "
+                  "run the rest", spec.name, out / RESULTS)
+        return EXIT_INTERRUPTED
     report = summarise(spec, rows, out)
     counts = ", ".join(f"{k} {v}" for k, v in report["counts"].items() if v)
-    print(f"campaign {spec.name}: {len(rows)} of {len(spec.cases())} cases finished ({counts})")
+    n_cases = len(spec.cases())
+    print(f"campaign {spec.name}: {len(rows)} of {n_cases} cases have a row ({counts})")
     for c in report["stops_coping"]:
         per = "; ".join(f"{o} at {', '.join(map(str, c[o + '_at']))}" for o in
                         ("converged", "bounded", "diverged", "fmu_error", "failed") if o + "_at" in c)
         print(f"  {c['line']}: {per}")
     print(f"results: {out / 'results.csv'}, summary: {out / 'summary.md'}")
+    failed = report["counts"].get("failed", 0)
+    if failed:
+        log.error("%d case(s) failed (worker crashed or the case raised) and have no result; a rerun retries them",
+                  failed)
+        return EXIT_FAILED
+    if len(rows) < n_cases:
+        if args.max_cases is None:  # every case was run: a missing row would be a lost result
+            log.error("%d of %d cases have no row in %s", n_cases - len(rows), n_cases, out / RESULTS)
+            return EXIT_FAILED
+        log.info("%d cases remain (--max-cases %d); rerun to continue", n_cases - len(rows), args.max_cases)
     return 0
 
 
