@@ -501,3 +501,38 @@ def test_ctrl_c_of_the_real_command_loses_nothing_and_a_rerun_completes(fmu_dir,
         report.append((round(delay, 2), p.returncode, round(stop_s, 2), len(before)))
     assert _leftovers(tmp_path) == []
     print("SIGINT tries (delay s, exit code, s to exit, cases kept):", report)
+
+
+# ----------------------------------------------------------------------------- exit codes of the command
+@pytest.mark.parametrize("outcomes, raises, code", [
+    (["converged"] * 4, None, 0),
+    (["converged", "diverged", "fmu_error", "bounded"], None, 0),  # results, not failures
+    (["fmu_error"] * 4, None, 0),  # no case ran to the end: the figures still draw
+    (["converged", "failed", "converged", "converged"], None, 1),  # a case without a result
+    (["converged"] * 3, None, 1),  # a case lost
+    (None, KeyboardInterrupt, 130),
+])
+def test_exit_code_of_the_command(tmp_path, monkeypatch, outcomes, raises, code):
+    """What `quadfmu campaign` returns for what run_campaign gave (run_campaign itself is
+    replaced: its own behaviour is tested above)."""
+    import orchestration.campaign.runner as runner_mod
+    from orchestration.cli import main
+
+    spec = _spec(tmp_path)
+
+    def fake(spec_, out, **kw):
+        if raises:
+            raise raises
+        rows = []
+        for k, (c, o) in enumerate(zip(spec_.cases(), outcomes)):
+            row = {"case_id": c.id, **c.axes, "outcome": o, "message": None, "t_end": 0.3}
+            if o not in ("fmu_error", "failed"):  # a run that started has metrics
+                row.update({f"{m}_{ch}": 0.01 * (k + 1) for m in ("max_abs_after", "iae")
+                            for ch in case_mod.CHANNELS})
+                row.update({f"transmissions_{ch}": 10 + k for ch in case_mod.CHANNELS})
+            rows.append(row)
+        return rows
+
+    monkeypatch.setattr(runner_mod, "run_campaign", fake)
+    assert main(["campaign", str(tmp_path / "small.toml"), "-o", str(tmp_path / "out"), "--quiet"]) == code
+    assert spec.cases()

@@ -84,12 +84,14 @@ def plot_severity(spec: CampaignSpec, rows) -> Figure:
     first = spec.axes[0].name
     categorical = not all(isinstance(r[first], (int, float)) for r in rows)
     xs_all = sorted({r[first] for r in rows}, key=str) if categorical else None
+    plotted = [False, False, False]
     for label, rs in _lines(spec, rows):
         x = [xs_all.index(r[first]) if categorical else r[first] for r in rs]
         series = ([r.get("max_abs_after_psi") for r in rs], [position_error(r) for r in rs],
                   [total_transmissions(r) for r in rs])
-        for ax, ys in zip(axs, series):
+        for k, (ax, ys) in enumerate(zip(axs, series)):
             ok = [(xi, yi) for xi, yi, r in zip(x, ys, rs) if yi is not None and r["outcome"] in ("converged", "bounded")]
+            plotted[k] = plotted[k] or bool(ok)
             line, = ax.plot([p[0] for p in ok], [p[1] for p in ok], "o-", label=label)
             bad = [xi for xi, r in zip(x, rs) if r["outcome"] not in ("converged", "bounded")]
             if bad:
@@ -100,7 +102,9 @@ def plot_severity(spec: CampaignSpec, rows) -> Figure:
     axs[2].set_ylabel("transmissions (all channels)")
     axs[0].axhline(0.05, color="0.5", lw=0.8, ls="--")
     axs[1].axhline(0.1, color="0.5", lw=0.8, ls="--")
-    for ax in axs[:2]:
+    for ax, band, has_data in zip(axs[:2], (0.05, 0.1), plotted):
+        if not has_data:  # no case ran to the end: only the band would set the limits
+            ax.set_ylim(band / 10, band * 10)
         ax.set_yscale("log")
     axs[-1].set_xlabel(first)
     if categorical:

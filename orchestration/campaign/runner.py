@@ -12,13 +12,17 @@
   (fmu_version) and the hash of the code that runs a case (case.code_version). A `failed` row
   holds no result, so a rerun runs that case again.
 - At most as many cases are in flight as the cluster has worker threads, so a worker that dies
-  takes only its own case with it. The scheduler counts the deaths of the workers running a
-  case and gives it up (KilledWorker, recorded as "failed") when they exceed its
-  allowed-failures: we start our LocalCluster's scheduler with ALLOWED_FAILURES; an existing
-  scheduler keeps the value it was started with (dask's default is 3; a client cannot change
-  it), and the campaign logs it.
-- Ctrl-C (KeyboardInterrupt) stops the run promptly: the local workers are killed, the ledger
-  keeps every finished case, and the exception propagates (the CLI exits with 130).
+  takes only its own case with it (dask counts a death against every case sent to that worker).
+  The scheduler gives a case up (KilledWorker, recorded as "failed") when more workers died
+  running it than its allowed-failures. That is a setting of the scheduler, read when it starts
+  (`distributed.scheduler.allowed-failures`; per-task `retries` cover only a task that raises,
+  not a dead worker), so a client cannot change it: our LocalCluster's scheduler is started with
+  ALLOWED_FAILURES (a case runs at most 3 times); an existing scheduler keeps its own value
+  (dask's default 3: 4 runs), which the campaign reads and logs.
+- Ctrl-C: the run stops between two steps (_SigintGuard), kills the local workers, keeps every
+  finished case in the ledger and raises KeyboardInterrupt (the CLI exits with 130). The local
+  workers are forked by a fork server that ignores SIGINT, so a terminal's Ctrl-C, which reaches
+  the whole process group, never hits them halfway through a start or a case.
 """
 from __future__ import annotations
 
@@ -26,6 +30,7 @@ import hashlib
 import json
 import logging
 import os
+import shutil
 import signal
 import threading
 import time
@@ -136,8 +141,6 @@ class CampaignWorker(WorkerPlugin):
         self.token = token
 
     def teardown(self, worker):
-        import shutil
-
         from . import case as case_mod
 
         for (token, _), folder in list(case_mod._FMU_CACHE.items()):
@@ -234,7 +237,8 @@ def _run(spec, todo, ledger, *, blobs, key, fmu_version, total, already, schedul
                                        # extractions) under this run's folder, removed at the end
                                        # even for a worker that was killed
                                        env={"TMPDIR": str(_local_tmp(token))})
-                guard.hard_stop = lambda: _kill_local_workers(cluster)
+                guard.hard_stop = lambda: (_kill_local_workers(cluster),
+                                           shutil.rmtree(run_folder(token), ignore_errors=True))
                 client = Client(cluster)
             client.register_plugin(CampaignWorker(token))
             guard.check()
@@ -288,17 +292,20 @@ def _run(spec, todo, ledger, *, blobs, key, fmu_version, total, already, schedul
                 _kill_local_workers(cluster)
             raise
         finally:
-            _teardown(client, cluster, token, quick=interrupted)
+            _teardown(client, cluster, token, quick=interrupted, local=not scheduler)
 
 
-def _teardown(client, cluster, token, *, quick: bool) -> None:
+def _teardown(client, cluster, token, *, quick: bool, local: bool) -> None:
     """Close the client and our local cluster; a close that fails or times out (a loaded
     machine) is logged, and our worker processes are then killed: every finished case is
     already in the ledger."""
     try:
-        if client is not None and cluster is None and not quick:
+        if client is not None and not local:
+            # on an existing cluster: the run's folder on every worker's host, and our plugin
             try:
+                client.cancel(list(client.futures))
                 client.run(remove_run_folder, token, on_error="ignore")
+                client.unregister_worker_plugin(CampaignWorker.name)
             except Exception as e:  # a worker that cannot answer keeps its copies
                 log.warning("could not remove the FMU copies of run %s on the workers: %s", token, e)
         for what, obj, timeout in (("client", client, 10), ("local cluster", cluster, 20)):
@@ -311,9 +318,8 @@ def _teardown(client, cluster, token, *, quick: bool) -> None:
                 if cluster is not None:
                     _kill_local_workers(cluster)
     finally:
-        if cluster is not None:
-            import shutil
-            shutil.rmtree(run_folder(token), ignore_errors=True)  # this host's: the local workers'
+        if local:  # this host's folder of the run: every local worker's files, killed ones' too
+            shutil.rmtree(run_folder(token), ignore_errors=True)
 
 
 def _local_tmp(token: str) -> Path:
