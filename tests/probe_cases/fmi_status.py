@@ -50,6 +50,17 @@ def ignore(call):
         print(f"ignored: {e.function} returned fmi2{STATUS[e.status].capitalize()}", flush=True)
 
 
+def set_and_free(fmu, state):
+    """fmi2SetFMUstate, then fmi2FreeFMUstate of the state whatever the set returned. (A host
+    that frees the instance with such a state still alive and then instantiates the FMU again
+    was seen to abort at exit, with these FMUs and the ones before fmu_common.errors.FmiGuard
+    alike: README, "What a host sees on bad input".)"""
+    try:
+        fmu.setFMUstate(state)
+    finally:
+        fmu.freeFMUstate(state)
+
+
 def probe(model, misuse, **kwargs):
     fmu, vr = instance("probed", model, **kwargs)
     try:
@@ -127,11 +138,11 @@ CASES = [
     # 2. fmi2SetFMUstate with a state that is not this FMU's
     _case("set_state_garbage", "fmi2SetFMUstate with a state deserialized from garbage bytes",
           r"fmi2SetFMUstate returned fmi2Fatal", r"JSONDecodeError", "EventTriggeredController",
-          "lambda f, vr: f.setFMUstate(f.deSerializeFMUstate(b'garbage'))"),
+          "lambda f, vr: set_and_free(f, f.deSerializeFMUstate(b'garbage'))"),
     _case("set_state_foreign", "fmi2SetFMUstate with the plant's state in the controller",
           r"fmi2SetFMUstate returned fmi2Fatal", r"a state of 'quadfmu\.QuadrotorPlant', not of "
           r"'quadfmu\.EventTriggeredController'", "EventTriggeredController",
-          "lambda f, vr: f.setFMUstate(f.deSerializeFMUstate("
+          "lambda f, vr: set_and_free(f, f.deSerializeFMUstate("
           "(lambda p: p.serializeFMUstate(p.getFMUstate()))(instance('plant', 'QuadrotorPlant')[0])))"),
     # 3. fmi2DoStep outside its lifecycle or with a bad step size
     _case("do_step_negative_h", "fmi2DoStep with h = -1e-3",
