@@ -44,6 +44,7 @@ def test_plain_fmpy_reuse_does_not_crash_or_grow(reuse_results):
         assert r.rss_per_1000 < RSS_BOUND_SMALL, table
         assert r.sys_path_growth == 0 and r.sys_modules_growth == 0, table
         assert r.binaries_mapped in (0, None), table  # fmpy unloads every copy it loaded
+        assert r.folders_left == 0, table  # ... and deletes every folder it extracted
 
 
 def test_a_crash_is_reported_not_raised(tmp_path):
@@ -143,3 +144,26 @@ def test_builds_with_the_same_name_never_share_modules(tmp_path):
     assert results == {(2.0, 0): 3.0, (2.0, 1): 3.0, (3.0, 0): 4.5, (3.0, 1): 4.5}
     keys = [k for k in sys.modules[fmubuild._REGISTRY].entries if k[0] == "ToyReuse"]
     assert len(keys) == 2 and keys[0][1] != keys[1][1]
+
+
+# fmpy's SSP master and libcosim, each run twice in one process with no pythonfmu_host_hygiene
+# around them (orchestration.interop.ssp still wraps its runs in it; here it is a no-op).
+SSP_TWICE = """
+import sys
+from contextlib import nullcontext
+import orchestration.interop.ssp as ssp
+ssp.pythonfmu_host_hygiene = lambda ids: nullcontext()
+path = ssp.export_ssp(sys.argv[2], fmu_dir=sys.argv[1], t_stop=0.05, build_missing=False)
+path0 = list(sys.path)
+rows = [len(ssp.run_fmpy_ssp(path, t_stop=0.05, h=0.001)) for _ in range(2)]
+rows += [len(ssp.run_libcosim_ssp(path, t_stop=0.05, h=0.001)) for _ in range(2)]
+print("rows", rows, "sys.path unchanged", sys.path == path0)
+"""
+
+
+def test_ssp_masters_twice_in_one_process_without_hygiene(fmu_dir, tmp_path):
+    import subprocess
+    proc = subprocess.run([sys.executable, "-c", SSP_TWICE, str(fmu_dir), str(tmp_path / "loop.ssp")],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "rows [50, 50, 51, 51] sys.path unchanged True" in proc.stdout

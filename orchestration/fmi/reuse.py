@@ -18,6 +18,7 @@ Reported per run kind and FMU:
 * ``sys_path_growth`` / ``sys_modules_growth``: entries added to sys.path / sys.modules after
   the warm-up (the first run imports fmpy's simulation modules once);
 * ``binaries_mapped``: copies of the FMU's shared library still mapped at the end (Linux);
+* ``folders_left``: extracted folders left in the process's own temporary folder at the end;
 * ``outcome``: ``ok``, ``signal SIGSEGV`` (the process died), or ``error: <message>``.
 
 ``quadfmu bench-reuse`` prints this as a table; tests/test_reuse.py checks a smaller count.
@@ -31,6 +32,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -60,6 +62,7 @@ class ReuseResult:
     sys_path_growth: Optional[int]
     sys_modules_growth: Optional[int]
     binaries_mapped: Optional[int]
+    folders_left: Optional[int]
     outcome: str  # "ok", "signal SIGSEGV", "error: ..."
 
     @property
@@ -98,9 +101,11 @@ def measure(fmu_path, kind: str, runs: int, *, warmup: Optional[int] = None,
         # the child imports this module from where the parent did, installed or not
         root = str(Path(__file__).resolve().parents[2])
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+        with tempfile.TemporaryDirectory(prefix="reuse_") as tmp:  # the child's own, to count what it leaves
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout,
+                                  env={**env, "TMPDIR": tmp})
     except subprocess.TimeoutExpired:
-        return ReuseResult(mid, kind, runs, None, warmup, *([None] * 7), outcome=f"error: timed out after {timeout:g} s")
+        return ReuseResult(mid, kind, runs, None, warmup, *([None] * 8), outcome=f"error: timed out after {timeout:g} s")
     report = next((json.loads(line[len(_RESULT_TAG):]) for line in proc.stdout.splitlines()[::-1]
                    if line.startswith(_RESULT_TAG)), None)
     if proc.returncode < 0:
@@ -112,7 +117,7 @@ def measure(fmu_path, kind: str, runs: int, *, warmup: Optional[int] = None,
         outcome = "ok"
     if report is None:
         done = [int(line[len(_DONE_TAG):]) for line in proc.stdout.splitlines() if line.startswith(_DONE_TAG)]
-        return ReuseResult(mid, kind, runs, done[-1] if done else 0, warmup, *([None] * 7), outcome=outcome)
+        return ReuseResult(mid, kind, runs, done[-1] if done else 0, warmup, *([None] * 8), outcome=outcome)
     return ReuseResult(**{**report, "outcome": outcome})
 
 
@@ -155,7 +160,7 @@ def format_results(results: Sequence[ReuseResult]) -> str:
         ("rss_start_mb", "RSS after warm-up (MB)", "{:.1f}"),
         ("rss_per_1000", "RSS growth per 1000 (MB)", "{:.2f}"),
         ("sys_path_growth", "sys.path +"), ("sys_modules_growth", "sys.modules +"),
-        ("binaries_mapped", "binaries mapped"), ("outcome", "outcome")])
+        ("binaries_mapped", "binaries mapped"), ("folders_left", "folders left"), ("outcome", "outcome")])
 
 
 # ------------------------------------------------------------------ the measuring process
@@ -232,7 +237,7 @@ def _worker(kind: str, path: str, runs: int, warmup: int) -> dict:
                 rss_start_mb=ys[0], rss_end_mb=ys[-1],
                 rss_per_1000=None if slope is None else 1000 * slope,
                 sys_path_growth=len(sys.path) - path0, sys_modules_growth=len(sys.modules) - modules0,
-                binaries_mapped=_binaries_mapped(mid))
+                binaries_mapped=_binaries_mapped(mid), folders_left=len(os.listdir(tempfile.gettempdir())))
 
 
 def _worker_main(argv: Sequence[str]) -> int:
