@@ -365,6 +365,10 @@ def test_case_that_crashes_its_worker_is_recorded_failed_and_retried_on_resume(f
             assert r["outcome"] == "failed" and "worker crashed running this case 3 times" in r["message"]
         else:
             assert r["outcome"] != "failed"
+    # no result is no breaking point: summary.md names the failed cases apart
+    report = summarise(spec, rows, out)
+    assert all(c["outcome"] != "failed" for c in report["stops_coping"])
+    assert "2 case(s) failed (no result" in (out / "summary.md").read_text()
     # a failed case has no result: the next run runs it (and only it) again
     rows = run_campaign(spec, out, fmu_dir=fmu_dir, n_workers=2, quiet=True)
     assert all(r["outcome"] != "failed" for r in rows)
@@ -423,7 +427,6 @@ targets = ["controller.mu_*"]
 values = [0.1, 0.2, 0.4, 0.5]
 """
 SIGINT_TRIES = int(os.environ.get("QUADFMU_SIGINT_TRIES", "3"))  # 10 for the benchmark in the README
-SIGINT_LATEST = float(os.environ.get("QUADFMU_SIGINT_LATEST", "12"))  # s, latest SIGINT: about a whole run
 
 
 def _quadfmu() -> str:
@@ -474,10 +477,14 @@ def test_ctrl_c_of_the_real_command_loses_nothing_and_a_rerun_completes(fmu_dir,
     env = {**os.environ, "TMPDIR": str(tmp_path)}
     rng = random.Random(int(os.environ.get("QUADFMU_SIGINT_SEED", "1")))
     report = []
+    whole = None  # s, a whole run on this machine: the first rerun, which runs nearly every case
     for k in range(SIGINT_TRIES):
         out = tmp_path / f"out{k}"
         cmd = [_quadfmu(), "--fmu-dir", str(fmu_dir), "campaign", str(spec_path), "-o", str(out), "--workers", "2"]
-        delay = rng.uniform(0.5, SIGINT_LATEST)
+        # the first SIGINT early (start-up), the others spread over a whole run, one per stratum
+        # (so that start-up, cases in flight, and the summary are all hit)
+        delay = (rng.uniform(0.5, 3.0) if whole is None else
+                 0.5 + (k - 1 + rng.random()) / max(SIGINT_TRIES - 1, 1) * (1.1 * whole - 0.5))
         p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                              stdin=subprocess.DEVNULL, env=env)
         try:
@@ -493,14 +500,16 @@ def test_ctrl_c_of_the_real_command_loses_nothing_and_a_rerun_completes(fmu_dir,
             assert "interrupted" in output and stop_s < 15, (stop_s, output)
         assert _gone(p.pid, 10), "a process of the campaign outlived it"
         before = _check_files(out, n_cases)
+        t1 = time.monotonic()
         r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=180)
+        whole = whole or time.monotonic() - t1
         assert r.returncode == 0, r.stdout + r.stderr
         after = _check_files(out, n_cases)
         assert sorted(x["case_id"] for x in after) == sorted(c.id for c in load_spec(spec_path).cases())
         assert after[:len(before)] == before  # the interrupted run's rows are kept as they were
         report.append((round(delay, 2), p.returncode, round(stop_s, 2), len(before)))
     assert _leftovers(tmp_path) == []
-    print("SIGINT tries (delay s, exit code, s to exit, cases kept):", report)
+    print(f"SIGINT tries (delay s, exit code, s to exit, cases kept of {n_cases}); whole run {whole:.1f} s:", report)
 
 
 # ----------------------------------------------------------------------------- exit codes of the command

@@ -62,13 +62,16 @@ def _lines(spec: CampaignSpec, rows):
 
 
 def stops_coping(spec: CampaignSpec, rows) -> list[dict[str, Any]]:
-    """Per line: the first value of the first axis, in the order of the spec, whose case does not converge."""
+    """Per line: the first value of the first axis, in the order of the spec, whose case ran and
+    did not converge (a `failed` case, which has no result, is skipped)."""
     first = spec.axes[0]
     order = {v: i for i, v in enumerate(first.values)} if first.values is not None else None
     out = []
     for label, rs in _lines(spec, rows):
         rs = sorted(rs, key=lambda r: order.get(r[first.name], 0)) if order else rs
-        bad = next((r for r in rs if r["outcome"] != "converged"), None)
+        # a failed case has no result (the worker crashed): it is no evidence of where the
+        # controller stops coping, and a rerun runs it again
+        bad = next((r for r in rs if r["outcome"] not in ("converged", "failed")), None)
         by = {o: [r[first.name] for r in rs if r["outcome"] == o] for o in OUTCOME_COLOURS}
         out.append({"line": label, "axis": first.name,
                     "first_not_converged": None if bad is None else bad[first.name],
@@ -186,8 +189,11 @@ def summarise(spec: CampaignSpec, rows, out_dir, *, dpi: int = 150) -> dict[str,
              "## Where the controller stops coping", "",
              f"| line | first {axes[0]} that does not converge | outcome | {axes[0]} per outcome |",
              "|---|---|---|---|"]
+    if counts["failed"]:
+        lines[-2:-2] = [f"{counts['failed']} case(s) failed (no result: the worker crashed or the case raised); "
+                        "they are not taken as where a line stops coping, and a rerun runs them again.", ""]
     lines += [f"| {c['line']} | {'-' if c['first_not_converged'] is None else c['first_not_converged']} | "
-              f"{c['outcome'] or 'all converged'} | "
+              f"{c['outcome'] or 'all ran converged'} | "
               + "; ".join(f"{o}: {', '.join(map(str, c[o + '_at']))}" for o in OUTCOME_COLOURS if o + "_at" in c)
               + " |" for c in coping]
     lines += ["", "## Cases", "",

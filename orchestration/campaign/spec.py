@@ -7,7 +7,7 @@
     mode = "grid"          # or "random"
     samples = 20           # random mode: number of cases
     seed = 1               # random mode
-    t_settle = 12.0        # s, start of the "after convergence" window, in [0, t_stop)
+    t_settle = 12.0        # s, start of the "after convergence" window, in [0, t_stop) (default: min(12, t_stop/2))
     metrics = ["max_abs_after", "iae", "transmissions"]   # per-channel keys of results.channel_metrics
 
     [base]                 # fixed overrides for every case, FMU parameter names
@@ -96,6 +96,11 @@ class CampaignSpec:
     base_plant: dict = field(default_factory=dict)
     base_controller: dict = field(default_factory=dict)
     source: str = ""
+
+    def __post_init__(self):
+        if not 0 <= self.t_settle < self.t_stop:
+            raise SpecError(f"campaign {self.name}: t_settle = {self.t_settle!r} s is outside the valid range "
+                            f"[0, t_stop) = [0, {self.t_stop:g})")
 
     def cases(self) -> list[Case]:
         """Every case of the campaign, in a deterministic order."""
