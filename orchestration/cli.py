@@ -207,6 +207,21 @@ def cmd_reproduce(args) -> int:
     return 1 if any(c["outcome"] == "error" for st in studies for c in st["cases"].values()) else 0
 
 
+def cmd_spread(args) -> int:
+    """The scenario's closed-loop figures as a median and [min, max] over perturbed runs."""
+    from .study.spread import markdown, spread, write
+
+    base = _scenario_from(args)
+    build(args.fmu_dir)
+    triggers = ("event", "time") if args.trigger == "both" else (args.trigger,)
+    out = spread(base, fmu_dir=args.fmu_dir, runs=args.runs, eps=args.eps, seed=args.seed,
+                 triggers=triggers, workers=args.workers)
+    js, md = write(out, args.output)
+    print(markdown(out))
+    print(f"wrote {js}, {md}")
+    return 0 if all(not m["stopped"] for m in out["modes"].values()) else EXIT_FAILED
+
+
 def cmd_campaign(args) -> int:
     """A fault campaign on dask.distributed; resumes by skipping the cases already finished.
 
@@ -278,6 +293,16 @@ def folder(text: str, *, option: str | None = None) -> str:
     return text
 
 
+def nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number; valid range [0, inf)") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is outside the valid range [0, inf)")
+    return value
+
+
 def positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -328,6 +353,18 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress output")
     s.set_defaults(func=cmd_simulate)
+
+    d = sub.add_parser("spread", help="the scenario's figures as a median and [min, max] over runs "
+                                      "with perturbed initial states (the loop is chaotic)")
+    d.add_argument("--runs", type=positive_int, default=10, help="runs per trigger mode (default: %(default)s)")
+    d.add_argument("--eps", type=nonnegative_float, default=1e-9,
+                   help="each eta0_i moves by eps * U[-1, 1], rad or m (default: %(default)s)")
+    d.add_argument("--seed", type=int, default=0, help="seed of the perturbations (default: %(default)s)")
+    d.add_argument("--workers", type=positive_int, default=2, help="worker processes (default: %(default)s)")
+    for a in ("--stop-time", "--step", "--trigger", "--scheme", "--plant-form", "--coupling", "--set"):
+        d._add_action(next(x for x in s._actions if a in x.option_strings))
+    d.add_argument("--output", "-o", type=folder, default="spread", help="output folder (default: %(default)s)")
+    d.set_defaults(func=cmd_spread)
 
     r = sub.add_parser("reproduce", help="the paper's study: every scheme and trigger, figures, tables, REPORT.md")
     r.add_argument("--output", "-o", type=folder, default="reproduction", help="output folder (default: %(default)s)")

@@ -53,7 +53,8 @@ def run_one(base: Scenario, offset: Sequence[float], fmu_dir: str, t_settle: flo
         res = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False, record=RECORD)
     except SimulationError as e:
         return {"ok": False, "time": float(e.time), "why": str(e).splitlines()[0]}
-    return {"ok": True, "channels": channel_metrics(res, t_settle=t_settle)}
+    # the last row is sampled but never held over a step, as in the simulate table
+    return {"ok": True, "channels": channel_metrics(res[:-1], t_settle=t_settle)}
 
 
 def _stats(values: list[float]) -> dict[str, float] | None:

@@ -108,4 +108,10 @@ run([Component("plant", str(TMP / "t.fmu"))], [], t_stop=0.01, h=0.001)
 from orchestration.fmi.master import Component, run
 run([Component("plant", str(TMP / "none.fmu"))], [], t_stop=0.01, h=0.001)
 """),
+    Case("spread_bad_eps", "quadfmu spread --eps nan",
+         NO_TB + r".*argument --eps: 'nan' is outside the valid range \[0, inf\)",
+         argv=Q + ["spread", "--eps", "nan", "-o", "{TMP}/sp"], exit_codes=[2]),
+    Case("spread_zero_runs", "quadfmu spread --runs 0",
+         NO_TB + r".*argument --runs: '0' is outside the valid range 1, 2, 3",
+         argv=Q + ["spread", "--runs", "0", "-o", "{TMP}/sp"], exit_codes=[2]),
 ]
