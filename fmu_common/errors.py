@@ -118,7 +118,9 @@ class FmiGuard:
     lifecycle is checked: fmi2ExitInitializationMode once, before any step; fmi2DoStep only
     after it, before fmi2Terminate, with a finite time and a finite step size > 0, and never
     after a refusal. The adapter's own methods only do the work; they raise ValueError /
-    ArithmeticError naming the value, and return True from do_step."""
+    ArithmeticError naming the value, and return True from do_step. A method that carries an
+    ``fmi_call`` attribute is taken as guarded already (FastRealAccess.get_real / set_real call
+    ``refuse`` inline: a wrapper's extra frame cost about 1 us per call)."""
 
     _phase = INSTANTIATED
     _failure = None  # "fmi2Xxx: <error>" of the first refusal

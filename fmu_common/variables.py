@@ -24,6 +24,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Optional, Tuple
 
+from .errors import refuse
+
 CAUSALITIES = ("parameter", "input", "output", "local")
 VARIABILITIES = ("fixed", "tunable", "continuous", "discrete", "constant")
 TYPES = ("Real", "Integer", "Boolean", "String")
@@ -198,21 +200,31 @@ class FastRealAccess:
     no variable of that type with a LookupError that says what the reference is; under
     fmu_common.errors.FmiGuard that is fmi2Fatal for the host, not a crash."""
 
+    # The two hot calls are guarded inline (the fmi_call mark tells FmiGuard not to wrap them
+    # again): a wrapper's extra frame cost about 1 us per call, 8 calls per step.
     def get_real(self, vrs):
-        g = self._real_getters
         try:
-            return [float(g[vr]()) for vr in vrs]
-        except KeyError as e:
-            raise LookupError(describe_vr(self, e.args[0], "Real", "fmi2GetReal")) from None
+            g = self._real_getters
+            try:
+                return [float(g[vr]()) for vr in vrs]
+            except KeyError as e:
+                raise LookupError(describe_vr(self, e.args[0], "Real", "fmi2GetReal")) from None
+        except BaseException as e:  # noqa: BLE001 - it would reach pythonfmu (fmu_common/errors.py)
+            raise refuse(self, "fmi2GetReal", e) from None
 
     def set_real(self, vrs, values):
-        s = self._real_setters
         try:
-            setters = [s[vr] for vr in vrs]
-        except KeyError as e:  # checked before any value is set
-            raise LookupError(describe_vr(self, e.args[0], "Real", "fmi2SetReal")) from None
-        for setter, value in zip(setters, values):
-            setter(value)
+            s = self._real_setters
+            for vr, value in zip(vrs, values):  # values before a refused one stay set
+                try:
+                    setter = s[vr]
+                except KeyError:
+                    raise LookupError(describe_vr(self, vr, "Real", "fmi2SetReal")) from None
+                setter(value)
+        except BaseException as e:  # noqa: BLE001
+            raise refuse(self, "fmi2SetReal", e) from None
+
+    get_real.fmi_call, set_real.fmi_call = "fmi2GetReal", "fmi2SetReal"
 
     def _vars_of(self, vrs, type_name: str, call: str, settable: bool = False):
         out = []
@@ -270,9 +282,11 @@ def _make_setter(slave, var: Var, coerce, notify):
     attr, name = var.attr, var.name
     if var.causality == "input" and var.type == "Real":
         # refused here, at fmi2SetReal, before it reaches the state (fmu_common/errors.py)
+        isfinite = math.isfinite
+
         def setter(value):
             value = float(value)
-            if not math.isfinite(value):
+            if not isfinite(value):
                 raise ValueError(f"input {name} = {value!r} is not finite (valid: a finite number)")
             setattr(slave, attr, value)
             if notify is not None:
