@@ -23,6 +23,7 @@ time, and numba keyed its cache on that folder), and with the plain-Python kerne
 from __future__ import annotations
 
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -233,6 +234,13 @@ def bench(*, fmu_dir="fmus", t_stop: float = 20.0, h: float = 0.001, repeat: int
           fallback: bool = True, startup: bool = True, log=None) -> dict:
     """Run everything (see the module header); returns {"steps": {label: [s/step]}, "startup": ...}."""
     say = log or (lambda msg: None)
+    if not (isinstance(repeat, int) and repeat >= 1):
+        raise ValueError(f"repeat = {repeat!r} is outside the valid range: integers >= 1")
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
+    n = round(t_stop / h) if math.isfinite(t_stop) else 0
+    if not (n >= 1 and abs(n * h - t_stop) <= 1e-9 * max(1.0, abs(t_stop))):
+        raise ValueError(f"stop time = {t_stop!r} s must be a positive whole number of steps h = {h!r} s")
     fmu_dir = Path(fmu_dir).resolve()  # the workers run from the repository
     sc = Scenario(t_stop=t_stop, h=h)
     build(fmu_dir)
