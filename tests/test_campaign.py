@@ -8,6 +8,7 @@ import csv
 import functools
 import json
 import logging
+import math
 import os
 import random
 import signal
@@ -22,7 +23,7 @@ import numpy as np
 import pytest
 
 from orchestration.campaign import case as case_mod
-from orchestration.campaign.ledger import FRAGMENTS, Ledger, read_rows, repair
+from orchestration.campaign.ledger import FRAGMENTS, Ledger, LedgerBusy, read_rows, repair
 from orchestration.campaign.report import summarise
 from orchestration.campaign.runner import (RESULTS, CampaignError, read_results, resume_key, run_campaign,
                                            run_case)
@@ -140,6 +141,13 @@ def test_ledger_repairs_a_half_written_line_and_appends_after_it(tmp_path, caplo
     assert [r["case_id"] for r in read_rows(path)] == ["c0", "c1", "c2", "c4"]
     assert (tmp_path / FRAGMENTS).read_text() == cut + "\n"
     assert repair(path) == b""  # a whole ledger is left alone
+
+
+def test_second_writer_of_a_ledger_is_refused(tmp_path):
+    with Ledger(tmp_path):
+        with pytest.raises(LedgerBusy, match=r"results.jsonl is in use by another campaign run"):
+            Ledger(tmp_path)
+    Ledger(tmp_path).close()  # free again once the first one closed
 
 
 def test_ledger_of_one_half_line_is_emptied(tmp_path):
@@ -477,14 +485,15 @@ def test_ctrl_c_of_the_real_command_loses_nothing_and_a_rerun_completes(fmu_dir,
     env = {**os.environ, "TMPDIR": str(tmp_path)}
     rng = random.Random(int(os.environ.get("QUADFMU_SIGINT_SEED", "1")))
     report = []
-    whole = None  # s, a whole run on this machine: the first rerun, which runs nearly every case
+    whole = None  # s, the shortest whole run seen on this machine (a rerun of every case, or a try that finished)
     for k in range(SIGINT_TRIES):
         out = tmp_path / f"out{k}"
         cmd = [_quadfmu(), "--fmu-dir", str(fmu_dir), "campaign", str(spec_path), "-o", str(out), "--workers", "2"]
         # the first SIGINT early (start-up), the others spread over a whole run, one per stratum
         # (so that start-up, cases in flight, and the summary are all hit)
         delay = (rng.uniform(0.5, 3.0) if whole is None else
-                 0.5 + (k - 1 + rng.random()) / max(SIGINT_TRIES - 1, 1) * (1.1 * whole - 0.5))
+                 0.5 + (k - 1 + rng.random()) / max(SIGINT_TRIES - 1, 1) * (whole - 0.5))
+        t_start = time.monotonic()
         p = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                              stdin=subprocess.DEVNULL, env=env)
         try:
@@ -495,6 +504,8 @@ def test_ctrl_c_of_the_real_command_loses_nothing_and_a_rerun_completes(fmu_dir,
         output = p.communicate(timeout=60)[0].decode()
         stop_s = time.monotonic() - t0
         assert p.returncode in (130, 0), output
+        if p.returncode == 0:  # it finished before the signal: a whole run is at most this long
+            whole = min(whole or math.inf, time.monotonic() - t_start)
         assert "Traceback" not in output, output
         if p.returncode == 130:
             assert "interrupted" in output and stop_s < 15, (stop_s, output)
@@ -502,7 +513,8 @@ def test_ctrl_c_of_the_real_command_loses_nothing_and_a_rerun_completes(fmu_dir,
         before = _check_files(out, n_cases)
         t1 = time.monotonic()
         r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=180)
-        whole = whole or time.monotonic() - t1
+        if not before:  # the rerun ran every case
+            whole = min(whole or math.inf, time.monotonic() - t1)
         assert r.returncode == 0, r.stdout + r.stderr
         after = _check_files(out, n_cases)
         assert sorted(x["case_id"] for x in after) == sorted(c.id for c in load_spec(spec_path).cases())

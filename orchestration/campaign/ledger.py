@@ -83,13 +83,30 @@ def _rows(path: Path) -> Iterator[dict]:
         yield row
 
 
+class LedgerBusy(ValueError):
+    """Another process holds the ledger (two campaigns into one folder would run cases twice)."""
+
+
 class Ledger:
-    """Append-only, durable writer of results.jsonl (opened after repairing a half line)."""
+    """Append-only, durable writer of results.jsonl: locked against a second writer (flock,
+    where the platform has it), then repaired of a half-written last line."""
 
     def __init__(self, out_dir: Path):
         self.path = Path(out_dir) / RESULTS
-        repair(self.path)
         self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            import fcntl
+        except ImportError:  # Windows: no lock
+            fcntl = None
+        if fcntl is not None:
+            try:
+                fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(self.fd)
+                self.fd = None
+                raise LedgerBusy(f"{self.path} is in use by another campaign run; wait for it to end, "
+                                 "or give another folder (-o)") from None
+        repair(self.path)
 
     def append(self, row: dict) -> None:
         data = (json.dumps(row, default=str) + "\n").encode()
