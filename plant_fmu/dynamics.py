@@ -115,28 +115,27 @@ class Plant:
         _py["derivative"](self._Pl, t, x, _inputs(T, torques, u_virtual), [0.0] * N_CHANNELS, dx)
         return dx
 
-    def _run(self, kernel, *args):
-        """Call a kernel entry with its inputs tuple; under numba a tuple that is not all floats
-        (ints, a mix) is converted once."""
-        try:
-            kernel(*args)
-        except TypeError:
-            if not _JIT:
-                raise
-            args = list(args)
-            i = next(j for j, a in enumerate(args) if isinstance(a, tuple))
-            args[i] = tuple(float(v) for v in args[i])
-            kernel(*args)
-
     def step(self, t: float, h: float, tau_T: float, torques, u_virtual=(0.0, 0.0, 0.0)) -> list[float]:
         """Advance the state from t to t + h with the inputs held (classical RK4, n_sub sub-steps);
         then u_f and b at t + h for the same inputs."""
-        v = _inputs(tau_T, torques, u_virtual)
-        self._run(K.step, self._P, self._x, float(t), float(h), v, self._u_f, self._b, self._W)
+        v = (tau_T, *torques, *u_virtual)
+        if len(v) != K.N_INPUTS:
+            _inputs(tau_T, torques, u_virtual)  # raises, naming the lengths
+        try:
+            K.step(self._P, self._x, t, h, v, self._u_f, self._b, self._W)
+        except TypeError:  # numba: not all floats (ints, a mix); the kernel takes floats
+            if not _JIT:
+                raise
+            K.step(self._P, self._x, float(t), float(h), tuple(float(a) for a in v), self._u_f, self._b, self._W)
         self.t = t + h
         return self.x
 
     def update_outputs(self, t: float, tau_T: float, torques, u_virtual=(0.0, 0.0, 0.0)) -> None:
         """Faulted inputs u_f and bias values at time t for the current state and inputs."""
         v = _inputs(tau_T, torques, u_virtual)
-        self._run(K.outputs, self._P, float(t), self._x, v, self._u_f, self._b, self._W)
+        try:
+            K.outputs(self._P, t, self._x, v, self._u_f, self._b, self._W)
+        except TypeError:  # as in step()
+            if not _JIT:
+                raise
+            K.outputs(self._P, float(t), self._x, tuple(float(a) for a in v), self._u_f, self._b, self._W)
