@@ -205,7 +205,7 @@ values = {values}
      r"bad\.toml: \[\[vary\]\] #1 \('ax'\) target 'controller.nosuch_param': controller.nosuch_param is not a "
      r"parameter of the controller FMU \(EventTriggeredController.fmu\)"),
     ('["controller.mu_*"]', '["high", "low"]', "",
-     r"bad\.toml: \[\[vary\]\] #1 \('ax'\) value 'high': value 'high' for controller.mu_1 is a str; the FMU "
+     r"bad\.toml: \[\[vary\]\] #1 \('ax'\): value 'high' for controller.mu_1 has type str; the FMU "
      r"parameter is Real, so it must be a number"),
     ('["controller.mu_*"]', "[0.3, 2.0]", "",
      r"bad\.toml: axis 'ax', case ax=2.0: controller parameter mu_1 = 2.0 is outside the valid range \(0, 1\)"),
@@ -214,7 +214,7 @@ values = {values}
     ('["controller.scheme"]', '["FTCFB", "PID"]', "",
      r"axis 'ax', case ax='PID': controller parameter scheme = 'PID' is outside the valid range \('FTCFB', 'CFB', 'DSC'\)"),
     ('["controller.n_sub"]', "[1, 2.5]", "",
-     r"value 2.5 for controller.n_sub is a float; the FMU parameter is Integer, so it must be an integer"),
+     r"value 2.5 for controller.n_sub has type float; the FMU parameter is Integer, so it must be an integer"),
     ('["plant.rho_1"]', "[0.5]", "[base]\nplant = { rho7 = 1.0 }",
      r"\[base\]: plant.rho7 is not a parameter of the plant FMU \(QuadrotorPlant.fmu\); close names: rho_"),
     ('["plant.rho_1"]', "[0.5]", "[base]\nplant = { d_scale = -1.0 }",
@@ -222,7 +222,7 @@ values = {values}
     ('["plant.rho_1"]', "[1.5]", "",
      r"axis 'ax', case ax=1.5: plant parameter rho_1 = 1.5 is outside the valid range \(0, 1\]"),
     ('["controller.internal_reference"]', "[1]", "",
-     r"value 1 for controller.internal_reference is a int; the FMU parameter is Boolean, so it must be true or false"),
+     r"value 1 for controller.internal_reference has type int; the FMU parameter is Boolean, so it must be true or false"),
 ])
 def test_spec_is_checked_against_the_fmus_before_running(fmu_dir, tmp_path, targets, values, base, message):
     path = tmp_path / "bad.toml"

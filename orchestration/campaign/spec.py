@@ -324,7 +324,7 @@ def check_against_fmus(spec: CampaignSpec, fmu_paths: Mapping[str, Path | str]) 
     def typed(var, comp: str, value, where: str):
         kinds = _PY_TYPES[var.type]
         if not isinstance(value, kinds) or (isinstance(value, bool) and var.type != "Boolean"):
-            raise ck.error(f"{where}: value {value!r} for {comp}.{var.name} is a {type(value).__name__}; "
+            raise ck.error(f"{where}: value {value!r} for {comp}.{var.name} has type {type(value).__name__}; "
                            f"the FMU parameter is {var.type}, so it must be {_TYPE_WORDS[var.type]}")
         if var.type == "Real" and not math.isfinite(value) and abs(value) != math.inf:
             raise ck.error(f"{where}: value {value!r} for {comp}.{var.name} must be a finite number")
@@ -332,7 +332,7 @@ def check_against_fmus(spec: CampaignSpec, fmu_paths: Mapping[str, Path | str]) 
     # names first: a target the FMU does not have is refused whatever its values
     for comp in COMPONENTS:
         for name, value in getattr(spec, f"base_{comp}").items():
-            typed(known(comp, name, "[base]"), comp, value, f"[base] {comp}.{name}")
+            typed(known(comp, name, "[base]"), comp, value, "[base]")
     for k, ax in enumerate(spec.axes, start=1):
         where = f"[[vary]] #{k} ({ax.name!r})"
         for target in ax.targets:
@@ -342,7 +342,7 @@ def check_against_fmus(spec: CampaignSpec, fmu_paths: Mapping[str, Path | str]) 
                     raise ck.error(f"{where}: scale = true needs Real targets; {comp}.{name} is {var.type}")
                 if ax.values is not None and not ax.scale:
                     for v in ax.values:
-                        typed(var, comp, v, f"{where} value {v!r}")
+                        typed(var, comp, v, where)
                 elif ax.values is None and var.type != "Real":
                     raise ck.error(f"{where}: low/high draw real numbers; {comp}.{name} is {var.type}, "
                                    f"so it needs 'values'")

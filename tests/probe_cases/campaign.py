@@ -42,7 +42,7 @@ CASES = [
                r"parameter of the controller FMU \(EventTriggeredController\.fmu\)",
                targets='["controller.nosuch_param"]', values="[1.0]", axis="p"),
     _spec_case("wrong_value_type", 'strings for a Real parameter (values = ["high", "low"] for mu_*)',
-               r"\[\[vary\]\] #1 \('mu'\) value 'high': value 'high' for controller\.mu_1 is a str; the FMU "
+               r"\[\[vary\]\] #1 \('mu'\): value 'high' for controller\.mu_1 has type str; the FMU "
                r"parameter is Real, so it must be a number", values='["high", "low"]'),
     _spec_case("value_out_of_range", "mu = 1.5, outside (0, 1)",
                r"axis 'mu', case mu=1\.5: controller parameter mu_1 = 1\.5 is outside the valid range \(0, 1\)",
