@@ -19,8 +19,8 @@ from .fmi.build import DEFAULT_FMU_DIR, build
 from .fmi.fmubuild import validate
 from .fmi.fmuinstance import FmuError
 from .fmi.master import Interrupted, SimulationError
-from .study.scenario import (PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, STEP, STOP_TIME, T_SETTLE, Scenario,
-                       parse_overrides, run_closed_loop)
+from .study.scenario import (PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, STEP, STOP_TIME, Scenario,
+                             parse_overrides, run_closed_loop, settle_window)
 
 CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
 # exit codes: 1 a run failed or an FMU is invalid, 2 bad input, 130 interrupted (128 + SIGINT)
@@ -106,7 +106,7 @@ def cmd_simulate(args) -> int:
         log.error("no run finished: %s", ", ".join(f"{m}-triggered failed" for m in failed))
         return EXIT_FAILED
 
-    t_settle = settle_time(base.t_stop)
+    t_settle = settle_window(base.t_stop)
     report = {"scenario": {"t_stop": base.t_stop, "h": base.h, "plant": base.plant_parameters(),
                            "controller": base.controller, "coupling": base.coupling, "t_settle": t_settle},
               "paper_table2": {"event": list(PAPER_TABLE2_ETC), "time": PAPER_TABLE2_TTC}}
@@ -135,16 +135,11 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def settle_time(t_stop: float) -> float:
-    """Errors 'after convergence' are taken from T_SETTLE on, or over the second half of a shorter run."""
-    return T_SETTLE if t_stop > T_SETTLE else 0.5 * t_stop
-
-
 def _table(results, sc: Scenario) -> str:
     """Transmissions per channel (ours and Table 2) and tracking error after convergence."""
     from .study.results import channel_metrics
 
-    t_settle = settle_time(sc.t_stop)
+    t_settle = settle_window(sc.t_stop)
     lines = [f"paper scenario: {sc.t_stop:g} s at h = {sc.h * 1e3:g} ms "
              f"(paper: 20 s at 5 ms); errors over t >= {t_settle:g} s"]
     head = f"{'':28s}" + "".join(f"{c:>9s}" for c in CHANNELS)
@@ -293,34 +288,23 @@ def folder(text: str, *, option: str | None = None) -> str:
     return text
 
 
-def nonnegative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number; valid range [0, inf)") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is outside the valid range [0, inf)")
-    return value
+def _ranged(convert, kind: str, ok, valid: str):
+    """An argparse type: `convert` the text, refuse it unless ok(value); both messages give
+    the text and the valid range (argparse adds the option)."""
+    def parse(text: str):
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {kind}; valid range {valid}") from None
+        if not ok(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is outside the valid range {valid}")
+        return value
+    return parse
 
 
-def positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number; valid range (0, inf)") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is outside the valid range (0, inf)")
-    return value
-
-
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; valid range 1, 2, 3, ...") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is outside the valid range 1, 2, 3, ...")
-    return value
+nonnegative_float = _ranged(float, "a number", lambda v: math.isfinite(v) and v >= 0, "[0, inf)")
+positive_float = _ranged(float, "a number", lambda v: math.isfinite(v) and v > 0, "(0, inf)")
+positive_int = _ranged(int, "an integer", lambda v: v >= 1, "1, 2, 3, ...")
 
 
 def make_parser() -> argparse.ArgumentParser:

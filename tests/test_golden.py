@@ -26,25 +26,27 @@ threshold from flipping (golden.json), so arithmetic that agrees to 1e-9 cannot 
 """
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from controller_fmu.core import Controller
 from controller_fmu.parameters import ControllerParameters
 from fmu_common.tables import replace_flat
 from orchestration.fmi.build import CONTROLLER, PLANT, fmu_path
 from orchestration.fmi.master import Component, run
-from plant_fmu.dynamics import Plant
 from plant_fmu.parameters import PlantParameters
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
+_spec = importlib.util.spec_from_file_location("make_golden", GOLDEN / "make_golden.py")
+make_golden = importlib.util.module_from_spec(_spec)  # the generator's replay functions
+_spec.loader.exec_module(make_golden)
 META = json.loads((GOLDEN / "golden.json").read_text())
 RTOL = 1e-9
 CONTROLLER_RUNS = ("paper_event", "paper_time")
-VECTOR_FIELDS = ("u_a", "beta", "alpha1", "alpha2", "v1", "zeta2", "eta_d", "eta_d_dot", "fuzzy_S")
+VECTOR_FIELDS = make_golden.VECTOR_FIELDS
 
 
 @pytest.fixture(scope="module", params=CONTROLLER_RUNS)
@@ -114,41 +116,22 @@ def test_golden_files_are_the_documented_runs():
 # ----------------------------------------------------------------------------- core tier
 def test_controller_core_matches_golden(golden_run):
     """A fresh Controller fed the recorded samples (evaluate, commit, advance at each) gives
-    every recorded output at every step, and the same event decisions."""
+    every recorded output at every step, and the same event decisions. The replay is the
+    generator's own (make_golden.controller_open_loop), run here on the current cores."""
     name, meta, z = golden_run
     h = meta["h_s"]
-    ctrl = Controller(replace_flat(ControllerParameters(), meta["controller_overrides"]))
-    n1 = len(z["in_eta"])
-    got = {f: np.empty_like(z[f"ctrl_{f}"]) for f in VECTOR_FIELDS + ("tau_T", "Lambda_hat", "Gamma_hat", "events")}
-    for k in range(n1):
-        t = k * h
-        got["Lambda_hat"][k] = ctrl.Lambda_hat
-        got["Gamma_hat"][k] = ctrl.Gamma_hat
-        out = ctrl.evaluate(t, z["in_eta"][k], z["in_eta_dot"][k], z["in_ref"][k], z["in_ref_dot"][k])
-        for f in VECTOR_FIELDS:
-            got[f][k] = getattr(out, f)
-        got["tau_T"][k] = out.tau_T
-        got["events"][k] = out.events
-        ctrl.commit(out)
-        ctrl.advance(t, h, out)
+    inputs = {k: z[f"in_{k}"] for k in ("eta", "eta_dot", "ref", "ref_dot")}
+    got = make_golden.controller_open_loop(replace_flat(ControllerParameters(), meta["controller_overrides"]),
+                                           h, inputs)
     assert_same_events(f"{name}: events", got["events"], z["ctrl_events"], h=h)
     for f in VECTOR_FIELDS + ("tau_T", "Lambda_hat", "Gamma_hat"):
         assert_matches(f"{name}: {f}", got[f], z[f"ctrl_{f}"], h=h)
-    assert np.array_equal(ctrl.transmissions, z["ctrl_events"].sum(axis=0))
+    assert np.array_equal(got["transmissions"], z["ctrl_events"].sum(axis=0))
 
 
 def _replay_plant(pp: PlantParameters, h: float, tau_T, u_a, n: int):
-    plant = Plant(pp)
-    x, u_f, b = [list(plant.x)], [], []
-    for k in range(n):
-        t = k * h
-        torques, virtual = tuple(u_a[k, :3]), tuple(u_a[k, 3:])
-        plant.update_outputs(t, float(tau_T[k]), torques, virtual)
-        u_f.append(list(plant.u_f))
-        b.append(list(plant.b))
-        plant.step(t, h, float(tau_T[k]), torques, virtual)
-        x.append(list(plant.x))
-    return np.array(x), np.array(u_f), np.array(b)
+    got = make_golden.plant_open_loop(pp, h, tau_T, u_a, n)
+    return got["x"], got["u_f"], got["b"]
 
 
 def test_plant_core_matches_golden(golden_run):

@@ -24,7 +24,7 @@ from ..fmi.fmuinstance import FmuError
 from ..fmi.master import Interrupted, SimulationError
 from .results import (CHANNELS, channel_bands, markdown_table, read_csv, savefig_atomic, study_metrics,
                       write_csv, write_rows_csv, write_text_atomic)
-from .scenario import PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, T_SETTLE, Scenario, run_closed_loop
+from .scenario import PAPER_TABLE2_ETC, PAPER_TABLE2_TTC, Scenario, run_closed_loop, settle_window
 
 log = logging.getLogger(__name__)
 
@@ -40,11 +40,6 @@ METRIC_KEYS = ("iae", "ise", "rms_after", "max_abs_after", "settling_time", "eff
 
 def case_name(scheme: str, trigger: str) -> str:
     return f"{scheme}_{trigger}"
-
-
-def settle_window(t_stop: float) -> float:
-    """Start of the 'after convergence' window: T_SETTLE, or half the run when shorter."""
-    return T_SETTLE if t_stop > T_SETTLE else 0.5 * t_stop
 
 
 # --------------------------------------------------------------------------- one case (worker)

@@ -45,6 +45,11 @@ LIMITS = (
 )
 
 
+def settle_window(t_stop: float) -> float:
+    """Start of the 'after convergence' window: T_SETTLE, or half the run when shorter."""
+    return T_SETTLE if t_stop > T_SETTLE else 0.5 * t_stop
+
+
 def reference_inputs(t: float) -> dict[str, float]:
     ref, ref_dot = paper_reference(t)
     names = ("psi_d", "z_d", "x_d", "y_d")

@@ -24,9 +24,8 @@ import numpy as np
 from plant_fmu.parameters import PlantParameters
 
 from ..fmi.master import SimulationError
-from .reproduce import settle_window
 from .results import CHANNELS, PAPER_TABLE2, channel_metrics, write_text_atomic
-from .scenario import Scenario, run_closed_loop
+from .scenario import Scenario, run_closed_loop, settle_window
 
 log = logging.getLogger(__name__)
 

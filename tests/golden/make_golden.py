@@ -94,7 +94,7 @@ def controller_open_loop(cp: ControllerParameters, h: float, inputs) -> dict[str
         cols["margin"].append((np.abs(out.beta - u_prev) - thr) / thr)
         ctrl.commit(out)
         ctrl.advance(t, h, out)
-    return {f: np.array(v) for f, v in cols.items()}
+    return {**{f: np.array(v) for f, v in cols.items()}, "transmissions": ctrl.transmissions.copy()}
 
 
 def plant_open_loop(pp: PlantParameters, h: float, tau_T, u_a, n: int) -> dict[str, np.ndarray]:
