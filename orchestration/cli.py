@@ -438,6 +438,10 @@ def main(argv=None) -> int:
         # After FMUs ran, the interpreter's final garbage collection takes about 0.5 s (0.08 s
         # with the heap frozen, measured); an interrupted command should stop at once.
         gc.freeze()
+        # A Ctrl-C that lands inside an import (matplotlib's pyparsing, say) leaves half-built
+        # objects whose __del__ fails at exit with "Exception ignored ... Traceback"; the command
+        # has already said it was interrupted, and every file it wrote is whole.
+        sys.unraisablehook = lambda unraisable: None
     return code
 
 

@@ -10,8 +10,9 @@ runs them all in CI, and this script runs them by hand:
     python tests/probe.py fmi.refused_parameter cli.version
 
 Python cases (``code``) find the FMUs built from this checkout in the folder named by the
-environment variable QUADFMU_PROBE_FMUS (``FMU_DIR`` inside the code), and a scratch folder in
-QUADFMU_PROBE_TMP (``TMP``).
+environment variable QUADFMU_PROBE_FMUS (``FMU_DIR`` inside the code), a scratch folder in
+QUADFMU_PROBE_TMP (``TMP``), and the checkout in QUADFMU_PROBE_ROOT (for its campaigns/, which a
+non-editable install does not carry).
 """
 from __future__ import annotations
 
@@ -103,7 +104,7 @@ def _console_script(name: str) -> str:
 
 
 def run_case(case: Case, fmu_dir: Path, tmp: Path) -> Outcome:
-    env = {**os.environ, "QUADFMU_PROBE_FMUS": str(fmu_dir), "QUADFMU_PROBE_TMP": str(tmp),
+    env = {**os.environ, "QUADFMU_PROBE_FMUS": str(fmu_dir), "QUADFMU_PROBE_TMP": str(tmp), "QUADFMU_PROBE_ROOT": str(ROOT),
            "PYTHONFAULTHANDLER": "1", **case.env}
     if case.code is not None:
         cmd = [sys.executable, "-c", PRELUDE + case.code]

@@ -53,10 +53,9 @@ CASES = [
          NO_TB + r".*error: --output/-o: 'campaigns_out/throughput': its parent 'campaigns_out' exists "
          r"and is not a folder",
          code="""
-import orchestration
 from orchestration.cli import main
 (Path.cwd() / "campaigns_out").write_text("not a folder")
-spec = Path(orchestration.__file__).resolve().parents[1] / "campaigns" / "throughput.toml"
+spec = Path(os.environ["QUADFMU_PROBE_ROOT"]) / "campaigns" / "throughput.toml"  # the checkout's, not site-packages'
 sys.exit(main(["--fmu-dir", str(FMU_DIR), "campaign", str(spec), "--quiet"]))
 """, exit_codes=[2]),
     Case("step_zero", "quadfmu simulate --step 0",
