@@ -24,7 +24,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Optional, Tuple
 
-from .errors import refuse
+from .errors import INITIALIZATION, INSTANTIATED, refuse
 
 CAUSALITIES = ("parameter", "input", "output", "local")
 VARIABILITIES = ("fixed", "tunable", "continuous", "discrete", "constant")
@@ -280,7 +280,16 @@ def _make_getter(slave, attr: str):
 
 def _make_setter(slave, var: Var, coerce, notify):
     attr, name = var.attr, var.name
-    if var.causality == "input" and var.type == "Real":
+    if var.causality == "parameter" and var.variability == "fixed":
+        # FMI 2.0 (sect. 2.2.7, variability "fixed"): set only before fmi2ExitInitializationMode.
+        # The core was built from these values then, so a later write would change nothing.
+        def setter(value):
+            phase = getattr(slave, "_phase", INSTANTIATED)
+            if phase not in (INSTANTIATED, INITIALIZATION):
+                raise ValueError(f"parameter {name} is fixed: it can be set only before "
+                                 f"fmi2ExitInitializationMode, not in the {phase} phase")
+            setattr(slave, attr, coerce(value))
+    elif var.causality == "input" and var.type == "Real":
         # refused here, at fmi2SetReal, before it reaches the state (fmu_common/errors.py)
         isfinite = math.isfinite
 

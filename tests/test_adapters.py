@@ -148,8 +148,21 @@ def test_fast_real_access_matches_pythonfmu_and_rejects_other_types():
     with pytest.raises(FmiRefusal, match=f"valueReference {boolean} is 'event_1', of type Boolean, not Real"):
         c.get_real([boolean])
     c = _controller()
-    c.set_real([c.vars[reals[0]].value_reference], [0.5])
-    assert c.get_real([reals[0]]) == [0.5]
+    phi = _vr(c, "phi")  # an input: settable in the step phase
+    c.set_real([phi], [0.5])
+    assert c.get_real([phi]) == [0.5]
+
+
+def test_fixed_parameter_is_refused_after_initialization():
+    """FMI 2.0: a fixed parameter may be set only before fmi2ExitInitializationMode."""
+    c = EventTriggeredControllerAdapter(instance_name="ctrl")
+    mu_1 = _vr(c, "mu_1")
+    c.set_real([mu_1], [0.3])  # instantiated phase: allowed
+    c.exit_initialization_mode()
+    with pytest.raises(FmiRefusal, match="parameter mu_1 is fixed: it can be set only before "
+                                         "fmi2ExitInitializationMode, not in the step phase"):
+        c.set_real([mu_1], [0.4])
+    assert c.get_real([mu_1]) == [0.3]
 
 
 @pytest.mark.parametrize("adapter", [QuadrotorPlantAdapter, EventTriggeredControllerAdapter])
