@@ -224,7 +224,7 @@ def cmd_campaign(args) -> int:
     retries it), 2 for a bad spec or argument (nothing runs), 130 on Ctrl-C (finished cases kept)."""
     from .campaign.ledger import RESULTS
     from .campaign.report import summarise
-    from .campaign.runner import run_campaign
+    from .campaign.runner import SigintGuard, run_campaign
     from .campaign.spec import load_spec
 
     spec = load_spec(args.spec)
@@ -236,7 +236,14 @@ def cmd_campaign(args) -> int:
         log.error("campaign %s interrupted: every finished case is kept in %s; rerun the same command to "
                   "run the rest", spec.name, out / RESULTS)
         return EXIT_INTERRUPTED
-    report = summarise(spec, rows, out)
+    try:
+        # a Ctrl-C now would land anywhere (a weakref callback swallows it with a traceback):
+        # the summary is finished first, then the command stops with 130
+        with SigintGuard():
+            report = summarise(spec, rows, out)
+    except KeyboardInterrupt:
+        log.error("campaign %s interrupted after the summary was written: %s", spec.name, out / "summary.md")
+        return EXIT_INTERRUPTED
     counts = ", ".join(f"{k} {v}" for k, v in report["counts"].items() if v)
     n_cases = len(spec.cases())
     print(f"campaign {spec.name}: {len(rows)} of {n_cases} cases have a row ({counts})")

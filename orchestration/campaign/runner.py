@@ -19,7 +19,7 @@
   not a dead worker), so a client cannot change it: our LocalCluster's scheduler is started with
   ALLOWED_FAILURES (a case runs at most 3 times); an existing scheduler keeps its own value
   (dask's default 3: 4 runs), which the campaign reads and logs.
-- Ctrl-C: the run stops between two steps (_SigintGuard), kills the local workers, keeps every
+- Ctrl-C: the run stops between two steps (SigintGuard), kills the local workers, keeps every
   finished case in the ledger and raises KeyboardInterrupt (the CLI exits with 130). The local
   workers are forked by a fork server that ignores SIGINT, so a terminal's Ctrl-C, which reaches
   the whole process group, never hits them halfway through a start or a case.
@@ -148,7 +148,7 @@ class CampaignWorker(WorkerPlugin):
                 shutil.rmtree(folder, ignore_errors=True)
 
 
-class _SigintGuard:
+class SigintGuard:
     """Ctrl-C while the cluster runs: the run stops between two of its steps, never halfway
     through starting or closing the cluster, and the worker processes never see it.
 
@@ -220,7 +220,7 @@ def _run(spec, todo, ledger, *, blobs, key, fmu_version, total, already, schedul
     interrupted = False
     progress = _Progress(total, already, quiet)
     # workers forked by the fork server above (restarts too: the setting holds for the whole run)
-    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}), _SigintGuard() as guard:
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}), SigintGuard() as guard:
         try:
             if scheduler:
                 client = _connect(scheduler)
