@@ -1,8 +1,8 @@
 """Generic FMI 2 plumbing shared by the project's FMU adapters.
 
 This package is bundled *inside* every FMU (see orchestration/fmi/fmubuild.py),
-so it may import only the standard library and pythonfmu -- never fmpy,
-which exists on the master side only.
+so it may import only the standard library and pythonfmu (and numba, optionally, in accel.py:
+the kernels run as plain Python without it) -- never fmpy, which exists on the master side only.
 """
 from .variables import (
     BASE_UNIT_NAMES,
