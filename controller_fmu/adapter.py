@@ -14,6 +14,8 @@ output of the current sample, the adapter time and failure flag, plus every para
 from __future__ import annotations
 
 import dataclasses
+import math
+from operator import attrgetter
 
 import numpy as np
 from pythonfmu import Fmi2Slave
@@ -23,6 +25,7 @@ from fmu_common.state import FmuStateMixin, array_to_plain, dataclass_from_plain
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import FastRealAccess, Var, register_variables
 
+from . import kernels as K
 from .core import N_STATES, ControlOutput, Controller
 from .parameters import ControllerParameters
 from .reference import paper_reference
@@ -86,6 +89,7 @@ INPUTS = (
        for n, u in zip(_REF_DOT, ("rad/s", "m/s", "m/s", "m/s"))]
 )
 _INPUT_NAMES = tuple(v.name for v in INPUTS)
+_inputs_of = attrgetter(*_INPUT_NAMES)  # _MEAS, then _REF, then _REF_DOT
 EXTRA_PARAMETERS = [
     Var("internal_reference", "parameter", "fixed", None,
         "true: generate the Sect. 5 reference internally and ignore the reference inputs",
@@ -116,6 +120,15 @@ OUTPUTS = (
        for i, c in enumerate(ATTITUDE, start=1)]
 )
 
+# The Real outputs at the current sample as indices into the kernels' output buffer (ob of
+# controller_fmu/kernels.py): fmi2GetReal picks them from one list made per sample
+# (fmu_common/variables.py, FastRealAccess), the same values the properties below return.
+REAL_BLOCK = {"tau_T": K.O_TAU, "tau_phi": K.O_UA, "tau_theta": K.O_UA + 1, "tau_psi": K.O_UA + 2,
+              "phi_d": K.O_ETAD, "theta_d": K.O_ETAD + 1,
+              **{f"u_a_{i + 1}": K.O_UA + i for i in range(6)},
+              **{f"beta_{i + 1}": K.O_BETA + i for i in range(6)},
+              **{f"v1_{i + 1}": K.O_V1 + i for i in range(6)}}
+
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
 
@@ -126,6 +139,7 @@ class EventTriggeredControllerAdapter(FmiGuard, FmuStateMixin, FastRealAccess, F
     description = "Event-triggered adaptive finite-time fault-tolerant quadrotor controller, eqs. (4)-(28) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"
     VARIABLES = parameter_vars(ControllerParameters(), PARAMETER_DOCS) + EXTRA_PARAMETERS + INPUTS + OUTPUTS
     STATE_KIND = "quadfmu.EventTriggeredController"
+    REAL_BLOCK = REAL_BLOCK
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -171,13 +185,22 @@ class EventTriggeredControllerAdapter(FmiGuard, FmuStateMixin, FastRealAccess, F
         self._out = None
 
     def _sample(self, t: float):
+        u = _inputs_of(self)
         if self.internal_reference:
             ref, ref_dot = paper_reference(t)
         else:
-            ref = tuple(getattr(self, n) for n in _REF)
-            ref_dot = tuple(getattr(self, n) for n in _REF_DOT)
-        meas = tuple(getattr(self, n) for n in _MEAS)
-        return meas[:6], meas[6:], ref, ref_dot
+            ref, ref_dot = u[12:16], u[16:20]
+        return u[:6], u[6:12], ref, ref_dot
+
+    def _real_block(self):
+        out = self.output()
+        if out is not self.__dict__.get("_block_of"):
+            ob = getattr(out, "_ob", None)  # a _KernelOutput; a ControlOutput of a restored state is packed
+            if ob is None:
+                ob = self._core._native(out)[0]
+            self._block = ob.tolist() if isinstance(ob, np.ndarray) else [float(v) for v in ob]
+            self._block_of = out
+        return self._block
 
     def output(self):
         """The control output at the current communication point (cached until an input changes)."""
@@ -189,7 +212,9 @@ class EventTriggeredControllerAdapter(FmiGuard, FmuStateMixin, FastRealAccess, F
 
     def do_step(self, current_time, step_size):
         # the setters refuse a non-finite input already; this covers inputs restored with a state
-        check_finite_inputs(self, _INPUT_NAMES, current_time)
+        # (a finite sum: every input is finite; else name the first)
+        if not math.isfinite(sum(_inputs_of(self))):
+            check_finite_inputs(self, _INPUT_NAMES, current_time)
         # the cached output was computed at self._time with the current inputs; the master's
         # t_k = t0 + k*h and our t + h may differ in the last bit, which is no new sample
         if self._out is None or abs(self._out.t - current_time) > 1e-9 * max(1.0, abs(current_time)):

@@ -99,6 +99,9 @@ def _give_back_references(slave) -> None:
 
 
 def _entry(method, call: str, check):
+    if check is _check_step:
+        return _step_entry(method)
+
     @functools.wraps(method)
     def entry(self, *args):
         try:
@@ -109,6 +112,27 @@ def _entry(method, call: str, check):
             raise refuse(self, call, e) from None
 
     entry.fmi_call = call
+    return entry
+
+
+def _step_entry(method):
+    """_entry for do_step, with _check_step's conditions inline (it runs at every step; the
+    two calls it saves were a measurable part of a step): _check_step runs, and raises naming
+    the problem, only when one of them fails."""
+    isfinite = math.isfinite
+
+    @functools.wraps(method)
+    def entry(self, *args):
+        try:
+            t, h = args
+            if (self._failure is not None or self._phase != STEP or not isfinite(t)
+                    or not (isfinite(h) and h > 0.0)):
+                _check_step(self, *args)
+            return method(self, t, h)
+        except BaseException as e:  # noqa: BLE001 - everything that leaves here reaches pythonfmu
+            raise refuse(self, "fmi2DoStep", e) from None
+
+    entry.fmi_call = "fmi2DoStep"
     return entry
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import attrgetter, itemgetter
 from typing import Any, Callable, Iterable, Mapping, Optional, Tuple
 
 from .errors import INITIALIZATION, INSTANTIATED, refuse
@@ -186,9 +187,19 @@ def register_variables(slave, table: Optional[Iterable[Var]] = None, *,
         if not settable:  # FMI 2 sets only parameters and inputs; pythonfmu gave it a setattr
             sv.setter = None
         if var.type == "Real":  # for FastRealAccess
-            slave.__dict__.setdefault("_real_getters", {})[sv.value_reference] = sv.getter
+            d = slave.__dict__
+            d.setdefault("_real_getters", {})[sv.value_reference] = sv.getter
             if sv.setter is not None:
-                slave.__dict__.setdefault("_real_setters", {})[sv.value_reference] = sv.setter
+                d.setdefault("_real_setters", {})[sv.value_reference] = sv.setter
+            if not isinstance(getattr(type(slave), var.attr, None), property):
+                d.setdefault("_real_attrs", {})[sv.value_reference] = var.attr  # read in bulk
+            if var.causality == "input" and not hasattr(type(slave), var.attr):
+                # a plain instance attribute: set_real may store it in bulk (FastRealAccess)
+                d.setdefault("_real_inputs", {})[sv.value_reference] = (var.attr, var.name)
+    # plans of FastRealAccess, by tuple of value references; built from the tables above
+    slave.__dict__["_get_plans"] = {}
+    slave.__dict__["_set_plans"] = {}
+    slave.__dict__["_input_notify"] = on_input_set
 
 
 class FastRealAccess:
@@ -198,33 +209,124 @@ class FastRealAccess:
     without pythonfmu's per-variable dict walk and isinstance check (its loops were the largest
     part of the FMI layer's cost in a profile). Every type refuses a value reference that names
     no variable of that type with a LookupError that says what the reference is; under
-    fmu_common.errors.FmiGuard that is fmi2Fatal for the host, not a crash."""
+    fmu_common.errors.FmiGuard that is fmi2Fatal for the host, not a crash.
+
+    A host asks for the same lists of value references at every step, so fmi2GetReal and
+    fmi2SetReal keep a plan per tuple of references:
+    - get: when the adapter publishes its outputs as one flat list (``REAL_BLOCK``, name ->
+      index into what ``_real_block()`` returns), the values are picked from that list in one
+      C-level itemgetter call instead of one getter call per variable; a list of plain
+      attributes is read with one attrgetter call;
+    - set: inputs only (plain attributes) are checked finite all at once (a finite sum means
+      every value is finite) and stored with one dict update and one on_input_set call; any
+      other list, or a value that is not finite, takes the per-variable setters, which refuse
+      the first bad value naming it (the values before it stay set, as before)."""
+
+    REAL_BLOCK: Optional[Mapping[str, int]] = None
+    _MAX_PLANS = 64  # a host that asks for ever new lists does not grow the cache without end
+
+    def _real_block(self):  # pragma: no cover - defined by adapters that set REAL_BLOCK
+        raise NotImplementedError
 
     # The two hot calls are guarded inline (the fmi_call mark tells FmiGuard not to wrap them
     # again): a wrapper's extra frame cost about 1 us per call, 8 calls per step.
     def get_real(self, vrs):
         try:
-            g = self._real_getters
             try:
-                return [float(g[vr]()) for vr in vrs]
-            except KeyError as e:
-                raise LookupError(describe_vr(self, e.args[0], "Real", "fmi2GetReal")) from None
+                plan = self._get_plans[tuple(vrs)]
+            except KeyError:
+                plan = self._plan_get(vrs)
+            return plan(self)
         except BaseException as e:  # noqa: BLE001 - it would reach pythonfmu (fmu_common/errors.py)
             raise refuse(self, "fmi2GetReal", e) from None
 
     def set_real(self, vrs, values):
         try:
-            s = self._real_setters
-            for vr, value in zip(vrs, values):  # values before a refused one stay set
-                try:
-                    setter = s[vr]
-                except KeyError:
-                    raise LookupError(describe_vr(self, vr, "Real", "fmi2SetReal")) from None
-                setter(value)
+            try:
+                plan = self._set_plans[tuple(vrs)]
+            except KeyError:
+                plan = self._plan_set(vrs)
+            plan(self, vrs, values)
         except BaseException as e:  # noqa: BLE001
             raise refuse(self, "fmi2SetReal", e) from None
 
     get_real.fmi_call, set_real.fmi_call = "fmi2GetReal", "fmi2SetReal"
+
+    def _plan_get(self, vrs):
+        g = self._real_getters
+        for vr in vrs:
+            if vr not in g:
+                raise LookupError(describe_vr(self, vr, "Real", "fmi2GetReal"))
+        vrs = tuple(vrs)
+        attrs = self.__dict__.get("_real_attrs", {})
+        block = type(self).REAL_BLOCK
+        index = None
+        if block:
+            by_vr = self.__dict__.get("_block_index")
+            if by_vr is None:
+                names = {v.name: vr for vr, v in self.vars.items()}
+                by_vr = self.__dict__["_block_index"] = {names[n]: i for n, i in block.items()}
+            if all(vr in by_vr for vr in vrs):
+                index = [by_vr[vr] for vr in vrs]
+        if index is not None and len(index) > 1:
+            pick = itemgetter(*index)
+
+            def plan(slave):
+                return list(pick(slave._real_block()))
+        elif index is not None:
+            i = index[0]
+
+            def plan(slave):
+                return [slave._real_block()[i]]
+        elif len(vrs) > 1 and all(vr in attrs for vr in vrs):  # plain attributes: one C-level call
+            pick = attrgetter(*(attrs[vr] for vr in vrs))
+
+            def plan(slave):
+                return list(map(float, pick(slave)))
+        else:
+            getters = [g[vr] for vr in vrs]
+
+            def plan(slave):
+                return [float(f()) for f in getters]
+        if len(self._get_plans) < self._MAX_PLANS:
+            self._get_plans[vrs] = plan
+        return plan
+
+    def _plan_set(self, vrs):
+        vrs = tuple(vrs)
+        inputs = self.__dict__.get("_real_inputs", {})
+        if vrs and all(vr in inputs for vr in vrs):
+            attrs = [inputs[vr][0] for vr in vrs]
+            first = inputs[vrs[0]][1]
+            notify = self._input_notify
+            n = len(vrs)
+            isfinite = math.isfinite
+            slow = FastRealAccess._set_each
+
+            def plan(slave, vrs, values):
+                try:
+                    ok = len(values) == n and isfinite(sum(values))
+                except (TypeError, OverflowError):  # not all floats: the setters convert or refuse each
+                    ok = False
+                if not ok:
+                    return slow(slave, vrs, values)
+                slave.__dict__.update(zip(attrs, map(float, values)))
+                if notify is not None:
+                    notify(first)
+        else:
+            plan = FastRealAccess._set_each
+        if len(self._set_plans) < self._MAX_PLANS:
+            self._set_plans[vrs] = plan
+        return plan
+
+    def _set_each(self, vrs, values):
+        s = self._real_setters
+        for vr, value in zip(vrs, values):  # values before a refused one stay set
+            try:
+                setter = s[vr]
+            except KeyError:
+                raise LookupError(describe_vr(self, vr, "Real", "fmi2SetReal")) from None
+            setter(value)
 
     def _vars_of(self, vrs, type_name: str, call: str, settable: bool = False):
         out = []

@@ -12,6 +12,7 @@ failure flag, plus every parameter and input value.
 from __future__ import annotations
 
 import math
+from operator import attrgetter
 
 from pythonfmu import Fmi2Slave
 
@@ -66,6 +67,7 @@ INPUTS = [
     Var("u_6", "input", "continuous", "N", "virtual y force u_6 (form='channel' only), eq. (3)", start=0.0),
 ]
 _INPUT_NAMES = tuple(v.name for v in INPUTS)
+_inputs_of = attrgetter(*_INPUT_NAMES)
 
 STATE_NAMES = CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)
 OUTPUTS = (
@@ -77,6 +79,10 @@ OUTPUTS = (
        for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
 )
 
+_B_NAMES = tuple(f"b_{i}" for i in range(1, len(CHANNELS) + 1))
+# fmi2GetReal of these picks from one list made per step (fmu_common/variables.py, FastRealAccess)
+REAL_BLOCK = {n: i for i, n in enumerate(STATE_NAMES + _B_NAMES)}
+
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
 
@@ -86,6 +92,7 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
     description = "Quadrotor UAV with actuator faults and disturbances, eqs. (1)-(3) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"
     VARIABLES = parameter_vars(PlantParameters(), PARAMETER_DOCS) + INPUTS + OUTPUTS
     STATE_KIND = "quadfmu.QuadrotorPlant"
+    REAL_BLOCK = REAL_BLOCK
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -110,11 +117,18 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
     def _virtual(self):
         return (self.u_4, self.u_5, self.u_6)
 
-    def _publish_state(self) -> None:
-        for name, value in zip(STATE_NAMES, self._plant.x):
-            setattr(self, name, value)
-        for i, b in enumerate(self._plant.b, start=1):
-            setattr(self, f"b_{i}", b)
+    def _publish_state(self, x=None) -> None:
+        # x: the fresh list Plant.step returned (it is taken over), else read from the plant
+        x = self._plant.x if x is None else x
+        b = self._plant.b
+        d = self.__dict__
+        d.update(zip(STATE_NAMES, x))
+        d.update(zip(_B_NAMES, b))
+        x += b
+        self._block = x  # the values of REAL_BLOCK, in its order
+
+    def _real_block(self):
+        return self._block
 
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._start_time = start_time
@@ -159,12 +173,15 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         self._publish_state()
 
     def do_step(self, current_time, step_size):
-        check_finite_inputs(self, _INPUT_NAMES, current_time)
-        x = self._plant.step(current_time, step_size, self.tau_T, self._torques(), self._virtual())
-        for name, v in zip(STATE_NAMES, x):
-            if not math.isfinite(v):
-                raise ArithmeticError(f"plant state {name} became {v!r} in the step from t = {current_time:g} s")
-        self._publish_state()  # Plant.step left u_f and b at t + h for the current inputs
+        u = _inputs_of(self)
+        if not math.isfinite(sum(u)):  # a finite sum: every input is finite; else name the first
+            check_finite_inputs(self, _INPUT_NAMES, current_time)
+        x = self._plant.step(current_time, step_size, u[0], u[1:4], u[4:7])
+        if not math.isfinite(sum(x)):
+            for name, v in zip(STATE_NAMES, x):
+                if not math.isfinite(v):
+                    raise ArithmeticError(f"plant state {name} became {v!r} in the step from t = {current_time:g} s")
+        self._publish_state(x)  # Plant.step left u_f and b at t + h for the current inputs
         self._stale = False
         return True
 

@@ -24,11 +24,14 @@ import numbers
 import os
 import signal
 import threading
+from ctypes import POINTER, addressof, cast
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Callable, Iterator, Mapping, Optional, Sequence
 
 import numpy as np
+
+from fmpy.fmi2 import fmi2Real
 
 from .fmuinstance import FmuError, FmuInstance
 
@@ -152,14 +155,15 @@ class _Typed:
                 self.groups.append((typ, vrs, pos))
         self._get = {"Integer": fmu.getInteger, "Boolean": fmu.getBoolean}
 
-    def read(self, out: np.ndarray, offset: int) -> None:
+    def read_into(self, out: np.ndarray, cols: Sequence[int]) -> None:
+        """out[cols[i]] = value of names[i]."""
         for typ, vrs, pos in self.groups:
             if typ == "Real":
                 vals = self.inst.get_vrs(vrs)
             else:
                 vals = self.inst._call(f"fmi2Get{typ}", self._get[typ], vrs)
             for p, v in zip(pos, vals):
-                out[offset + p] = v
+                out[cols[p]] = v
 
 
 def _type_of(inst: FmuInstance, name: str) -> str:
@@ -309,12 +313,6 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
             if comp not in insts:
                 raise KeyError(f"connection {conn.src} -> {conn.dst}: no component {comp!r}")
             insts[comp].vr(var)
-    # inputs of each component, grouped: [(dst_comp, dst_vrs, [(src_comp, src_vrs)])]
-    wiring = {name: ([], []) for name in order}  # name -> (dst names, src names)
-    for conn in connections:
-        dc, dv = _split(conn.dst)
-        wiring[dc][0].append(dv)
-        wiring[dc][1].append(conn.src)
     # external inputs (same keys at every t) go into the same fmi2SetReal call as the connections
     ext_keys = {name: [] for name in order}
     for key in (external(t0) if external is not None else ()):
@@ -322,18 +320,6 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
         if comp not in insts:
             raise KeyError(f"external input {key!r}: no component {comp!r}")
         ext_keys[comp].append(key)
-    plans = []  # (component, vrs of connection dsts then external dsts, n connections, reads, ext keys)
-    for name in order:
-        dst, src = wiring[name]
-        keys = ext_keys[name]
-        if not dst and not keys:
-            continue
-        by_src: dict[str, list[int]] = {}
-        for i, s in enumerate(src):
-            by_src.setdefault(_split(s)[0], []).append(i)
-        reads = [(sc, insts[sc].vr_array([_split(src[i])[1] for i in idx]), idx) for sc, idx in by_src.items()]
-        vrs = insts[name].vr_array(dst + [_split(k)[1] for k in keys])
-        plans.append((name, vrs, len(dst), reads, keys))
 
     if record is None:
         record = [f"{c}.{v.name}" for c in order for v in insts[c].model_description.modelVariables
@@ -345,12 +331,10 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
         if comp not in insts:
             raise KeyError(f"record {r!r}: no component {comp!r}")
         rec_by_comp.setdefault(comp, []).append(var)
-    readers = []
-    offset = 0
-    for comp, names in rec_by_comp.items():
-        readers.append((_Typed(insts[comp], names), offset))
-        offset += len(names)
     columns = [f"{c}.{n}" for c, names in rec_by_comp.items() for n in names]
+    for c, names in rec_by_comp.items():
+        for n in names:
+            _type_of(insts[c], n)  # KeyError with close matches
     need = 8.0 * (n_steps + 1) * len(columns)
     if need > MAX_RESULT_BYTES:
         h_min = 8.0 * len(columns) * n_steps * h / MAX_RESULT_BYTES
@@ -359,10 +343,15 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
             f"variables that needs {need / 1e9:.3g} GB, more than the {MAX_RESULT_BYTES / 1e9:g} GB limit: "
             f"the valid range for this run is h >= {h_min:.3g} s (or a shorter run, or fewer variables)")
     log.debug("%d steps of h = %g s (%s), recording %d variables", n_steps, h, coupling, len(columns))
+    plan = _StepPlan(insts, order, connections, ext_keys, rec_by_comp, coupling)
     data = np.full((n_steps + 1, len(columns)), np.nan)
     times = t0 + h * np.arange(n_steps + 1)
 
     lim_idx = [(columns.index(l.name), l) for l in limits if l.name in columns]
+    lim_cols = np.array([j for j, _ in lim_idx], dtype=np.intp)
+    lim_bounds = np.array([l.bound for _, l in lim_idx], dtype=float)
+    lim_vals = np.empty(len(lim_idx))
+    lim_ok = np.empty(len(lim_idx), dtype=bool)
 
     def result(rows: int) -> np.ndarray:
         dtype = [("time", "f8")] + [(c, "f8") for c in columns]
@@ -381,6 +370,13 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
         return Interrupted(f"interrupted {at} ({rows} of {n_steps + 1} rows recorded)",
                            time=t_last, result=result(rows))
 
+    # the loop below only indexes these: no attribute look-ups, no conversions to Python floats
+    stages, ext_writes, tail_reads = plan.stages, plan.ext_writes, plan.tail_reads
+    work, work_np, rec_pos, rec_cols, others = plan.work, plan.work_np, plan.rec_pos, plan.rec_cols, plan.others
+    all_real = rec_cols is None
+    steppers = [(insts[name], insts[name]._raw_do_step if _raw_ok(insts[name]) else
+                 _via_methods(insts[name], "step", None, 0), insts[name]._fmu.component) for name in order]
+    take_rec, less_equal, absolute = work_np.take, np.less_equal, np.absolute  # no np.take wrapper
     stop = STOP
     k = 0
     rows = 0
@@ -389,28 +385,51 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
     try:
         for k in range(n_steps + 1):
             t = t0 + k * h
-            ext = external(t) if external is not None else {}
-            if coupling == "jacobi":
-                staged = [(name, vrs, _gather(insts, reads, n) + [ext[key] for key in keys])
-                          for name, vrs, n, reads, keys in plans]
-                for name, vrs, vals in staged:
-                    insts[name].set_vrs(vrs, vals)
-            else:
-                for name, vrs, n, reads, keys in plans:
-                    insts[name].set_vrs(vrs, _gather(insts, reads, n) + [ext[key] for key in keys])
+            if external is not None:
+                ext = external(t)
+                for a, b, keys in ext_writes:
+                    work[a:b] = [ext[key] for key in keys]
+            for reads, sets in stages:
+                for fn, comp, vrs, n, ptr, inst in reads:
+                    m = len(inst.messages)
+                    status = fn(comp, vrs, n, ptr)
+                    if status > 1:
+                        raise inst._fail("fmi2GetReal", status, m)
+                for fn, comp, vrs, n, ptr, inst in sets:
+                    m = len(inst.messages)
+                    status = fn(comp, vrs, n, ptr)
+                    if status > 1:
+                        raise inst._fail("fmi2SetReal", status, m)
+            for fn, comp, vrs, n, ptr, inst in tail_reads:
+                m = len(inst.messages)
+                status = fn(comp, vrs, n, ptr)
+                if status > 1:
+                    raise inst._fail("fmi2GetReal", status, m)
             row = data[k]
-            for reader, off in readers:
-                reader.read(row, off)
+            if all_real:
+                take_rec(rec_pos, out=row, mode="clip")  # indices valid by construction; no buffering
+            else:
+                row[rec_cols] = work_np[rec_pos]
+                for reader, cols in others:
+                    reader.read_into(row, cols)
             rows = k + 1
-            for j, lim in lim_idx:
-                v = row[j]
-                if not (abs(v) <= lim.bound):
-                    raise fail(f"{lim.name} = {v:.6g} at t = {t:.6g} s: {lim.why} (|{lim.name}| <= {lim.bound:g})",
-                               t, rows, channel=lim.name)
+            if lim_idx:
+                row.take(lim_cols, out=lim_vals, mode="clip")
+                if not less_equal(absolute(lim_vals, out=lim_vals), lim_bounds, out=lim_ok).all():
+                    for j, lim in lim_idx:
+                        v = row[j]
+                        if not (abs(v) <= lim.bound):
+                            raise fail(f"{lim.name} = {v:.6g} at t = {t:.6g} s: {lim.why} "
+                                       f"(|{lim.name}| <= {lim.bound:g})", t, rows, channel=lim.name)
             if k == n_steps:
                 break
-            for name in order:
-                insts[name].do_step(t, h)
+            for inst, do_step, comp in steppers:
+                inst.time = t
+                m = len(inst.messages)
+                status = do_step(comp, t, h, 1)
+                if status > 1:
+                    raise inst._fail("fmi2DoStep", status, m)
+                inst.time = t + h
             if stop.requested:
                 raise interrupted(rows)
             if progress is not None:
@@ -418,6 +437,139 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
     except FmuError as e:
         raise fail(f"{e}", t0 + k * h, rows) from None
     return result(n_steps + 1)
+
+
+# FmuInstance's own methods; a subclass or a test that replaces one (to give the run another
+# master's conventions) is called through the methods instead of the raw FMI functions.
+_METHODS = {name: getattr(FmuInstance, name) for name in ("get_vrs", "set_vrs", "do_step")}
+
+
+def _raw_ok(inst: FmuInstance) -> bool:
+    return all(getattr(type(inst), name) is fn for name, fn in _METHODS.items())
+
+
+def _via_methods(inst: FmuInstance, kind: str, work, off: int):
+    """A raw-call stand-in (same arguments, returns fmi2OK) that goes through inst's methods."""
+    if kind == "get":
+        def fn(comp, vrs, n, ptr):
+            work[off:off + n] = inst.get_vrs(vrs)
+            return 0
+    elif kind == "set":
+        def fn(comp, vrs, n, ptr):
+            inst.set_vrs(vrs, work[off:off + n])
+            return 0
+    else:
+        def fn(comp, t, h, _no_set_prior):
+            inst.do_step(t, h)
+            return 0
+    return fn
+
+
+def _depends_on_no_input(inst: FmuInstance) -> set[str]:
+    """Names of the outputs whose modelDescription declares no direct dependency on any input
+    (dependencies=""); a missing attribute means "depends on every input"."""
+    out = set()
+    for u in inst.model_description.outputs:
+        if u.dependencies is not None and len(u.dependencies) == 0:
+            out.add(u.variable.name)
+    return out
+
+
+class _StepPlan:
+    """One communication step as flat lists of raw FMI calls over one ctypes double array.
+
+    Per destination component D (in the order of the step) one slice of the work array holds
+    D's inputs: first the external ones, then those of each source component C, which one
+    fmi2GetReal of C writes there in place; D's fmi2SetReal takes the slice as it is. A recorded
+    Real output rides along with a read of its component when that read sees what the old
+    master recorded after all inputs were set: C's inputs are not set later in the step, or
+    the output depends on no input (modelDescription dependencies=""). The last read of a
+    slice may carry extra recorded outputs past its end. Every other recorded Real output is
+    read once at the end of the step. Recording copies from the work array with one np.take."""
+
+    def __init__(self, insts, order, connections, ext_keys, rec_by_comp, coupling):
+        groups: dict[str, dict[str, list[tuple[str, str]]]] = {name: {} for name in order}
+        for conn in connections:
+            sc, sv = _split(conn.src)
+            dc, dv = _split(conn.dst)
+            groups[dc].setdefault(sc, []).append((sv, dv))
+        dests = [name for name in order if groups[name] or ext_keys[name]]
+        stage_of = {name: i for i, name in enumerate(dests)}  # when each component's inputs are set
+        jacobi = coupling == "jacobi"
+        pending = {c: [n for n in names if _type_of(insts[c], n) == "Real"] for c, names in rec_by_comp.items()}
+        free = {c: _depends_on_no_input(insts[c]) for c in pending}
+        where: dict[tuple[str, str], int] = {}  # (component, recorded variable) -> work index
+        size = 0
+
+        def final(c, n, i):  # does a read before the set of stage i see the end-of-step value?
+            return c not in stage_of or n in free[c] or (not jacobi and stage_of[c] < i)
+
+        specs = []  # per stage: (reads, set) as (kind, instance, names, offset)
+        self.ext_writes = []
+        for i, d in enumerate(dests):
+            def extras_of(item):
+                c, pairs = item
+                src = {sv for sv, _ in pairs}
+                return [n for n in pending.get(c, ()) if n not in src and final(c, n, i)]
+
+            srcs = sorted(groups[d].items(), key=lambda item: bool(extras_of(item)))  # stable
+            start = size
+            keys = ext_keys[d]
+            d_vars = [_split(k)[1] for k in keys]
+            if keys:
+                self.ext_writes.append((size, size + len(keys), list(keys)))
+                size += len(keys)
+            reads = []
+            for j, (c, pairs) in enumerate(srcs):
+                names = [sv for sv, _ in pairs] + (extras_of((c, pairs)) if j == len(srcs) - 1 else [])
+                for q, n in enumerate(names):
+                    if n in pending.get(c, ()) and final(c, n, i):
+                        where[(c, n)] = size + q
+                        pending[c].remove(n)
+                reads.append(("get", insts[c], names, size))
+                d_vars += [dv for _, dv in pairs]
+                size += len(names)
+            specs.append((reads, ("set", insts[d], d_vars, start)))
+        tail = []
+        for c, names in pending.items():
+            if names:
+                tail.append(("get", insts[c], list(names), size))
+                where.update({(c, n): size + q for q, n in enumerate(names)})
+                size += len(names)
+
+        self.work = work = (fmi2Real * max(size, 1))()
+        self.work_np = np.frombuffer(work, dtype=np.float64)
+        base = addressof(work)
+
+        def call(spec):
+            kind, inst, names, off = spec
+            ptr = cast(base + 8 * off, POINTER(fmi2Real))  # work keeps the memory alive
+            if _raw_ok(inst):
+                fn = inst._raw_get_real if kind == "get" else inst._raw_set_real
+            else:
+                fn = _via_methods(inst, kind, work, off)
+            return (fn, inst._fmu.component, inst.vr_array(names), len(names), ptr, inst)
+
+        self.stages = [([call(r) for r in reads], [call(st)]) for reads, st in specs]
+        if jacobi:  # every read before any input is set
+            self.stages = [([r for rs, _ in self.stages for r in rs], [s for _, ss in self.stages for s in ss])]
+        self.tail_reads = [call(r) for r in tail]
+        # result columns: the Real ones from the work array, the others (Integer, Boolean) per call
+        pos, cols, self.others = [], [], []
+        j = 0
+        for c, names in rec_by_comp.items():
+            others = []
+            for n in names:
+                if (c, n) in where:
+                    pos.append(where[(c, n)])
+                    cols.append(j)
+                else:
+                    others.append((n, j))
+                j += 1
+            if others:
+                self.others.append((_Typed(insts[c], [n for n, _ in others]), [jj for _, jj in others]))
+        self.rec_pos = np.array(pos, dtype=np.intp)
+        self.rec_cols = np.array(cols, dtype=np.intp) if self.others else None
 
 
 def _propagate_initial_values(insts, connections, external, t0, sweeps):
@@ -438,12 +590,3 @@ def _propagate_initial_values(insts, connections, external, t0, sweeps):
         for key, value in ext.items():
             comp, var = _split(key)
             insts[comp].set([var], [value])
-
-
-def _gather(insts, reads, n):
-    vals = [0.0] * n
-    for sc, vrs, idx in reads:
-        got = insts[sc].get_vrs(vrs)
-        for i, v in zip(idx, got):
-            vals[i] = v
-    return vals

@@ -50,11 +50,14 @@ def settle_window(t_stop: float) -> float:
     return T_SETTLE if t_stop > T_SETTLE else 0.5 * t_stop
 
 
+_REF_KEYS = tuple(f"controller.{n}" for n in ("psi_d", "z_d", "x_d", "y_d"))
+_REF_DOT_KEYS = tuple(f"{k}_dot" for k in _REF_KEYS)
+
+
 def reference_inputs(t: float) -> dict[str, float]:
     ref, ref_dot = paper_reference(t)
-    names = ("psi_d", "z_d", "x_d", "y_d")
-    out = {f"controller.{n}": v for n, v in zip(names, ref)}
-    out.update({f"controller.{n}_dot": v for n, v in zip(names, ref_dot)})
+    out = dict(zip(_REF_KEYS, ref))  # keys made once: this runs at every step
+    out.update(zip(_REF_DOT_KEYS, ref_dot))
     return out
 
 
