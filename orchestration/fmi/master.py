@@ -377,6 +377,7 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
     steppers = [(insts[name], insts[name]._raw_do_step if _raw_ok(insts[name]) else
                  _via_methods(insts[name], "step", None, 0), insts[name]._fmu.component) for name in order]
     take_rec, less_equal, absolute = work_np.take, np.less_equal, np.absolute  # no np.take wrapper
+    count_nonzero, n_lim = np.count_nonzero, len(lim_idx)
     stop = STOP
     k = 0
     rows = 0
@@ -415,7 +416,8 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
             rows = k + 1
             if lim_idx:
                 row.take(lim_cols, out=lim_vals, mode="clip")
-                if not less_equal(absolute(lim_vals, out=lim_vals), lim_bounds, out=lim_ok).all():
+                less_equal(absolute(lim_vals, out=lim_vals), lim_bounds, out=lim_ok)  # NaN: False
+                if count_nonzero(lim_ok) != n_lim:  # not .all(): a ufunc reduce cost ~5 us per step
                     for j, lim in lim_idx:
                         v = row[j]
                         if not (abs(v) <= lim.bound):
