@@ -11,7 +11,7 @@ spread [min, max]:
 (b)  the two cores stepped in-process (orchestration/study/inprocess.py), fed what the adapters
      feed them: tuples of Python floats;
 (c0) both of our FMUs with the bare call pattern of (a);
-(c)  both FMUs as `quadfmu run` runs them (study.scenario.run_closed_loop, 18 signals);
+(c)  both FMUs as `quadfmu simulate` runs them (study.scenario.run_closed_loop, 18 signals);
 (d)  (b) and (c) with the plain-Python kernels (QUADFMU_NO_NUMBA=1), in a subprocess.
 
 Then the instantiate-to-first-step time of each FMU (extract, fmi2Instantiate, setup,
@@ -41,7 +41,7 @@ from .fmi.fmuinstance import FmuInstance
 from .fmi.master import Component, run
 from .study.scenario import CONNECTIONS, LIMITS, STATES, Scenario, reference_inputs, run_closed_loop
 
-# what `quadfmu run` records by default and the in-process loop keeps: states, errors, held inputs
+# what `quadfmu simulate` records by default and the in-process loop keeps: states, errors, held inputs
 RECORD = ([f"plant.{c}" for c in STATES[:6]] + [f"controller.v1_{i}" for i in range(1, 7)]
           + [f"controller.u_a_{i}" for i in range(1, 7)])
 _REF_NAMES = ("psi_d", "z_d", "x_d", "y_d")
