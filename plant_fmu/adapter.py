@@ -3,14 +3,15 @@
 Thin by design: parameters are collected into PlantParameters (which validates them) when the
 master leaves initialization mode, and do_step calls Plant.step once. The faulted inputs u_f and
 bias values b are outputs with direct feedthrough: they are computed from the current inputs
-when read.
+when read; so are, with actuation = "rotors", the rotor thrusts f_1..f_4 and mixer_saturated.
 
 FMU state (fmi2Get/SetFMUstate, fmi2(De)SerializeFMUstate, fmu_common/state.py): the parameters
-the plant was built with, x, t, the u_f/b caches and their staleness, the start time and the
-failure flag, plus every parameter and input value.
+the plant was built with, x, t, the motor thrusts s (rotors), the u_f/b/rotor-output caches and
+their staleness, the start time and the failure flag, plus every parameter and input value.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from operator import attrgetter
 
@@ -22,12 +23,13 @@ from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import FastRealAccess, Var, register_variables
 
 from .dynamics import Plant
-from .parameters import CHANNELS, PlantParameters
+from .parameters import CHANNELS, N_ROTORS, PlantParameters
 
 _FORCE = ("N", "N", "N.m", "N", "N", "N")  # channel input units (eq. 1 scales tau_phi, tau_theta by a)
 _ACC = ("rad/s2", "rad/s2", "rad/s2", "m/s2", "m/s2", "m/s2")
 _POS = ("rad", "rad", "rad", "m", "m", "m")
 _VEL = ("rad/s", "rad/s", "rad/s", "m/s", "m/s", "m/s")
+_ROTORS = tuple(f"rotor {j}" for j in range(1, N_ROTORS + 1))
 
 PARAMETER_DOCS = {
     "m": ("kg", "mass, Table 1"),
@@ -45,11 +47,27 @@ PARAMETER_DOCS = {
     "b_phase": ("rad", "bias fault phase", CHANNELS),
     "b_onset": ("s", "bias fault onset time", CHANNELS),
     "d_scale": ("1", "disturbance scale; 0 switches the Table 1 disturbances off"),
+    "d_amp": (_ACC, "disturbance amplitude, d_i = d_scale*d_amp*sin(pi*t/d_div + d_phase); Table 1: 1", CHANNELS),
     "d_div": ("1", "disturbance d_i = d_scale*sin(pi*t/d_div + d_phase), Table 1", CHANNELS),
     "d_phase": ("rad", "disturbance phase (pi/2 for the cosines of Table 1)", CHANNELS),
     "tau_T_min": ("N", "lower thrust limit (rotors cannot pull)"),
     "tau_T_max": ("N", "upper thrust limit (1e300 = none)"),
-    "torque_max": ("N", "symmetric limit on each torque input (1e300 = none)"),
+    "tau_rp_max": ("N", "symmetric limit on tau_phi and tau_theta (1e300 = none)"),
+    "tau_psi_max": ("N.m", "symmetric limit on tau_psi (1e300 = none)"),
+    "torque_max": (None, "deprecated (N for tau_phi/tau_theta, N m for tau_psi alike): when below 1e300 it "
+                         "also bounds all three torques; use tau_rp_max and tau_psi_max"),
+    "actuation": (None, "'channel': the commands act as they are; 'rotors': a mixer makes four rotor thrusts "
+                        "in [0, f_max] whose wrench drives eq. (1) (form 'rigid_body' only)"),
+    "layout": (None, "rotor layout (actuation 'rotors'): 'x' (rotor 1 at +45 deg from body x) or 'plus' "
+                     "(rotor 1 on body x); rotors 90 deg apart counter-clockwise, at distance a"),
+    "f_max": ("N", "maximum thrust of one rotor (actuation 'rotors')"),
+    "k_m": ("m", "rotor yaw moment per newton of thrust, sign alternating +,-,+,- (actuation 'rotors')"),
+    "tau_motor": ("s", "first-order motor time constant (actuation 'rotors'; 0 = no lag)"),
+    "rho_r": ("1", "rotor effectiveness in [0, 1]: thrust = clip(rho_r*s + b_r, 0, f_max)", _ROTORS),
+    "t_rho_r": ("s", "onset of the rotor loss of effectiveness", _ROTORS),
+    "t_stuck": ("s", "the rotor's motor thrust is frozen from this time on (1e300 = never)", _ROTORS),
+    "b_r": ("N", "rotor thrust bias", _ROTORS),
+    "t_b_r": ("s", "onset of the rotor thrust bias", _ROTORS),
     "form": (None, "translation model: 'rigid_body' (eq. 1, force through the attitude) or "
                    "'channel' (eq. 3, driven by the virtual forces u_4..u_6)"),
     "n_sub": (None, "RK4 sub-steps per communication step"),
@@ -77,11 +95,23 @@ OUTPUTS = (
        for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
     + [Var(f"b_{i}", "output", "continuous", u, f"bias fault value of channel {i} ({c})")
        for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
+    + [Var(f"f_{j}", "output", "continuous", "N", f"thrust rotor {j} produces (actuation 'rotors'; else 0)",
+           depends_on=_INPUT_NAMES[:4]) for j in range(1, N_ROTORS + 1)]
+    + [Var("mixer_saturated", "output", "discrete", "1", "1 when the mixer had to reduce the commanded "
+           "wrench (thrust, roll/pitch or yaw) to keep every rotor in [0, f_max], else 0", depends_on=_INPUT_NAMES[:4])]
 )
 
 _B_NAMES = tuple(f"b_{i}" for i in range(1, len(CHANNELS) + 1))
 # fmi2GetReal of these picks from one list made per step (fmu_common/variables.py, FastRealAccess)
 REAL_BLOCK = {n: i for i, n in enumerate(STATE_NAMES + _B_NAMES)}
+
+def _finite_start(var: Var) -> Var:
+    """An infinite start (t_stuck: never) as the 1e300 that stands for it in the XML (collect()
+    reads 1e300 back as inf)."""
+    if var.type == "Real" and isinstance(var.start, float) and math.isinf(var.start):
+        return dataclasses.replace(var, start=math.copysign(1e300, var.start))
+    return var
+
 
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
@@ -90,7 +120,7 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
     """Quadrotor with actuator faults (loss of effectiveness, bias) and disturbances, eqs. (1)-(3)."""
 
     description = "Quadrotor UAV with actuator faults and disturbances, eqs. (1)-(3) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"
-    VARIABLES = parameter_vars(PlantParameters(), PARAMETER_DOCS) + INPUTS + OUTPUTS
+    VARIABLES = [_finite_start(v) for v in parameter_vars(PlantParameters(), PARAMETER_DOCS)] + INPUTS + OUTPUTS
     STATE_KIND = "quadfmu.QuadrotorPlant"
     REAL_BLOCK = REAL_BLOCK
 
@@ -107,6 +137,11 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
             self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
             self._stale = False
         return self._plant.u_f[i]
+
+    def _rotor(self, j: int) -> float:
+        if self._stale:
+            self._faulted(0)
+        return float(self._plant._r[j])
 
     def _mark_stale(self, _name=None) -> None:
         self._stale = True
@@ -136,17 +171,22 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
     # FMU state (fmu_common/state.py); the published state outputs are restored from x
     def _state_snapshot(self) -> dict:
         pl = self._plant
-        return {"params": dataclass_to_plain(pl.p), "x": list(pl.x), "t": pl.t,
-                "u_f": list(pl.u_f), "b": list(pl.b), "stale": self._stale,
+        return {"params": dataclass_to_plain(pl.p), "x": list(pl.x), "t": pl.t, "s": pl.s,
+                "u_f": list(pl.u_f), "b": list(pl.b), "r": pl.r, "stale": self._stale,
                 "start_time": getattr(self, "_start_time", None),
                 "failure": self._failure, "phase": self._phase}
 
     def _state_restore(self, s: dict):
         plant = Plant(dataclass_from_plain(PlantParameters, s["params"]))
         n = len(STATE_NAMES)
-        if len(s["x"]) != n or len(s["u_f"]) != len(CHANNELS) or len(s["b"]) != len(CHANNELS):
+        n_s = N_ROTORS if plant.rotors else 0
+        if (len(s["x"]) != n or len(s["u_f"]) != len(CHANNELS) or len(s["b"]) != len(CHANNELS)
+                or len(s.get("s", ())) != n_s or len(s.get("r", ())) != N_ROTORS + 1):
             raise ValueError("plant state vectors have the wrong length")
         plant.x = [float(v) for v in s["x"]]
+        if n_s:
+            plant.s = [float(v) for v in s["s"]]
+        plant.r = [float(v) for v in s["r"]]
         plant.t = float(s["t"])
         plant.u_f = [float(v) for v in s["u_f"]]
         plant.b = [float(v) for v in s["b"]]
@@ -167,6 +207,8 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         params = collect(PlantParameters, self, PARAMETER_DOCS)  # raises ValueError naming the parameter
         self._plant = Plant(params)
         self._plant.t = getattr(self, "_start_time", 0.0)
+        if self._plant.rotors:  # the motors start in steady state for the first command
+            self._plant.start_rotors(self.tau_T, self._torques())
         # u_f and b at t0 for the current inputs; later input changes mark them stale
         self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
         self._stale = False
@@ -188,3 +230,6 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
 
 for _i in range(6):
     setattr(QuadrotorPlantAdapter, f"u_f_{_i + 1}", property(lambda self, i=_i: self._faulted(i)))
+for _j in range(N_ROTORS):
+    setattr(QuadrotorPlantAdapter, f"f_{_j + 1}", property(lambda self, j=_j: self._rotor(j)))
+QuadrotorPlantAdapter.mixer_saturated = property(lambda self: self._rotor(N_ROTORS))

@@ -4,20 +4,33 @@ Paper: "Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control for a Qu
 with Actuator Faults", Int. J. Fuzzy Systems (2022), Sect. 2.1 (eqs. 1-3), Sect. 5, Table 1.
 
 Channels i = 1..6 are (phi, theta, psi, z, x, y) as in the paper. Every per-channel value is a
-6-tuple in that order. All values are SI.
+6-tuple in that order; every per-rotor value (actuation = "rotors") is a 4-tuple in rotor order
+j = 1..4 (plant_fmu/README.md, "Rotors"). All values are SI.
 """
 from __future__ import annotations
 
 import math
+import logging
 from dataclasses import dataclass, field, fields
+
+log = logging.getLogger(__name__)
 
 CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
 N_CHANNELS = 6
+N_ROTORS = 4
 PLANT_FORMS = ("rigid_body", "channel")
+ACTUATIONS = ("channel", "rotors")  # "channel": the commands act as they are; "rotors": through a mixer
+LAYOUTS = ("x", "plus")  # rotor 1 at +45 deg ("x") or 0 deg ("plus") from body x, then 90 deg apart, CCW
+# fields with one entry per rotor (all other tuple fields have one per channel)
+ROTOR_FIELDS = ("rho_r", "t_rho_r", "t_stuck", "b_r", "t_b_r")
 
 
 def _six(*values: float) -> tuple[float, ...]:
     return tuple(float(v) for v in values)
+
+
+def _four(value: float) -> tuple[float, ...]:
+    return (float(value),) * N_ROTORS
 
 
 @dataclass(frozen=True)
@@ -47,8 +60,9 @@ class PlantParameters:
     )
     b_onset: tuple[float, ...] = field(default=_six(8, 8, 8, 10, 10, 10))  # s
 
-    # --- disturbances, Table 1: d_i = d_scale * sin(pi*t/d_period_i + d_phase_i) [rad/s^2, m/s^2]
+    # --- disturbances, Table 1: d_i = d_scale*d_amp_i*sin(pi*t/d_div_i + d_phase_i) [rad/s^2, m/s^2]
     d_scale: float = 1.0  # 1, 0 switches disturbances off
+    d_amp: tuple[float, ...] = field(default=_six(1, 1, 1, 1, 1, 1))  # rad/s^2, m/s^2: Table 1 has 1
     d_div: tuple[float, ...] = field(default=_six(5, 6, 7, 7, 8, 9))  # 1, d_i = sin(pi t / d_div_i + ...)
     d_phase: tuple[float, ...] = field(  # rad; d2 and d4 are cosines
         default=_six(0, math.pi / 2, 0, math.pi / 2, 0, 0)
@@ -57,7 +71,23 @@ class PlantParameters:
     # --- physical limits (not in the paper; a real vehicle has them) ---
     tau_T_min: float = 0.0  # N, rotors cannot pull: thrust is never negative
     tau_T_max: float = math.inf  # N, thrust ceiling (inf: none)
-    torque_max: float = math.inf  # N or N m, symmetric bound on each torque input (inf: none)
+    tau_rp_max: float = math.inf  # N, symmetric bound on tau_phi and tau_theta (inf: none)
+    tau_psi_max: float = math.inf  # N m, symmetric bound on tau_psi (inf: none)
+    # deprecated alias (one bound for N and N m): when finite it also bounds all three torques
+    torque_max: float = math.inf  # N or N m (inf: none)
+
+    # --- rotor-level actuation (not in the paper; plant_fmu/README.md, "Rotors") ---
+    actuation: str = "channel"  # "channel": commands act directly; "rotors": mixer -> 4 rotor thrusts
+    layout: str = "x"  # "x" or "plus", rotor j at angle (45 or 0) + 90*(j-1) deg from body x, CCW
+    f_max: float = 8.55  # N, thrust of one rotor at most (PX4 x500: 8.54858e-06 N s^2 x (1000 rad/s)^2)
+    k_m: float = 0.016  # m, yaw moment per rotor = k_m * thrust (PX4 x500 momentConstant)
+    tau_motor: float = 0.0  # s, first-order motor time constant (0: none, thrust follows the mixer)
+    # per-rotor faults: thrust_j = clip(rho_r_j*s_j + b_r_j, 0, f_max), s_j the motor's thrust
+    rho_r: tuple[float, ...] = field(default=_four(1.0))  # 1, rotor effectiveness in [0, 1]
+    t_rho_r: tuple[float, ...] = field(default=_four(0.0))  # s, its onset
+    t_stuck: tuple[float, ...] = field(default=_four(math.inf))  # s, motor thrust frozen from here (inf: never)
+    b_r: tuple[float, ...] = field(default=_four(0.0))  # N, rotor thrust bias
+    t_b_r: tuple[float, ...] = field(default=_four(0.0))  # s, its onset
 
     # --- model form and integration ---
     form: str = "rigid_body"  # "rigid_body": eq. (1) translation through the attitude; "channel": eq. (3) driven by u4..u6
@@ -81,6 +111,19 @@ class PlantParameters:
         tau_T*cos(phi)*cos(theta) - m*g, so the trim is m*g whatever rho_4 is."""
         return self.m * self.g
 
+    @property
+    def rotor_geometry(self) -> tuple[tuple[float, float, float], ...]:
+        """(x_j [m], y_j [m], spin sign s_j) of rotors j = 1..4: at distance a from the centre,
+        rotor 1 at 45 deg ("x") or 0 deg ("plus") from the body x axis, then every 90 deg
+        counter-clockwise seen from above (z up); s_j = +1, -1, +1, -1 is the sign of the rotor's
+        reaction yaw moment s_j*k_m*thrust_j (alternating spin)."""
+        first = math.pi / 4 if self.layout == "x" else 0.0
+        out = []
+        for j in range(N_ROTORS):
+            angle = first + j * math.pi / 2
+            out.append((self.a * math.cos(angle), self.a * math.sin(angle), 1.0 if j % 2 == 0 else -1.0))
+        return tuple(out)
+
 
 def _check(name: str, value: float, ok: bool, valid: str) -> None:
     if not ok:
@@ -100,16 +143,39 @@ def validate(p: PlantParameters) -> None:
     for f in fields(p):
         v = getattr(p, f.name)
         if isinstance(v, tuple):
-            if len(v) != N_CHANNELS:
-                raise ValueError(f"plant parameter {f.name} has {len(v)} entries; it needs {N_CHANNELS}")
+            n = N_ROTORS if f.name in ROTOR_FIELDS else N_CHANNELS
+            if len(v) != n:
+                raise ValueError(f"plant parameter {f.name} has {len(v)} entries; it needs {n}")
             for i, x in enumerate(v, start=1):
-                _check(f"{f.name}_{i}", x, math.isfinite(x), "finite")
+                if f.name == "t_stuck":  # inf: never
+                    _check(f"{f.name}_{i}", x, not math.isnan(x), "[-inf, inf] (inf: never)")
+                else:
+                    _check(f"{f.name}_{i}", x, math.isfinite(x), "finite")
+    for i, w in enumerate(p.d_amp, start=1):
+        _check(f"d_amp_{i}", w, w >= 0.0, "[0, inf)")
     for i, r in enumerate(p.rho, start=1):
         _check(f"rho_{i}", r, 0.0 < r <= 1.0, "(0, 1]")
     for i, w in enumerate(p.d_div, start=1):
         _check(f"d_div_{i}", w, w != 0.0, "nonzero")
     _check("tau_T_min", p.tau_T_min, math.isfinite(p.tau_T_min) and p.tau_T_min >= 0, "[0, tau_T_max)")
     _check("tau_T_max", p.tau_T_max, p.tau_T_max > p.tau_T_min, f"({p.tau_T_min}, inf]")
-    _check("torque_max", p.torque_max, p.torque_max > 0, "(0, inf]")
+    for name in ("tau_rp_max", "tau_psi_max", "torque_max"):
+        v = getattr(p, name)
+        _check(name, v, v > 0, "(0, inf]")
+    if math.isfinite(p.torque_max):
+        log.warning("plant parameter torque_max is deprecated (it bounds tau_phi, tau_theta [N] and "
+                    "tau_psi [N m] alike): use tau_rp_max [N] and tau_psi_max [N m]")
     _check("form", p.form, p.form in PLANT_FORMS, str(PLANT_FORMS))
+    _check("actuation", p.actuation, p.actuation in ACTUATIONS, str(ACTUATIONS))
+    _check("layout", p.layout, p.layout in LAYOUTS, str(LAYOUTS))
+    _check("f_max", p.f_max, math.isfinite(p.f_max) and p.f_max > 0, "(0, inf)")
+    _check("k_m", p.k_m, math.isfinite(p.k_m) and p.k_m > 0, "(0, inf)")
+    _check("tau_motor", p.tau_motor, math.isfinite(p.tau_motor) and p.tau_motor >= 0, "[0, inf) (0: no lag)")
+    for i, r in enumerate(p.rho_r, start=1):
+        _check(f"rho_r_{i}", r, 0.0 <= r <= 1.0, "[0, 1]")
+    if p.actuation == "rotors" and p.form != "rigid_body":
+        raise ValueError(f"plant parameter form = {p.form!r} cannot be combined with actuation = 'rotors': "
+                         "the rotors produce a thrust and body moments, which drive translation only "
+                         "through the attitude (form = 'rigid_body'); the channel form's virtual forces "
+                         "u_4..u_6 have no rotor equivalent")
     _check("n_sub", p.n_sub, isinstance(p.n_sub, int) and p.n_sub >= 1, "integers >= 1")
