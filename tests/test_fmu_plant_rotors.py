@@ -1,0 +1,109 @@
+"""FMU tier of the plant's rotor-level actuation (issue 8): QuadrotorPlant.fmu built into a
+temporary folder, run through fmpy and through the project's FmuInstance."""
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+
+from orchestration.fmi.build import PLANT, fmu_path
+from orchestration.fmi.fmuinstance import FmuInstance
+from fmu_common.tables import replace_flat
+from plant_fmu import vehicles
+from plant_fmu.dynamics import Plant
+from plant_fmu.parameters import PlantParameters
+
+pytestmark = pytest.mark.fmu
+H = 1e-3
+ROTOR_OUT = ["f_1", "f_2", "f_3", "f_4", "mixer_saturated"]
+STATES = ["phi", "theta", "psi", "z", "x", "y", "phi_dot", "theta_dot", "psi_dot", "z_dot", "x_dot", "y_dot"]
+# the physical vehicle with faults on two rotors; channel faults and disturbances off
+PARAMS = {**vehicles.load("paper_x"), "d_scale": 0.0, **{f"rho_{i}": 1.0 for i in range(1, 7)},
+          **{f"b_onset_{i}": 1e9 for i in range(1, 7)}, "t_stuck_2": 0.1, "rho_r_3": 0.7, "t_rho_r_3": 0.05}
+
+
+def test_vehicle_names_are_fmu_parameters(fmu_dir):
+    """Every name of every vehicle file is a parameter of the built modelDescription."""
+    md = read_model_description(str(fmu_path(PLANT, fmu_dir)))
+    params = {v.name for v in md.modelVariables if v.causality == "parameter"}
+    for name in vehicles.names():
+        assert set(vehicles.load(name)) <= params, name
+    outs = {v.name: v for v in md.modelVariables if v.causality == "output"}
+    assert all(outs[n].unit == ("1" if n == "mixer_saturated" else "N") for n in ROTOR_OUT)
+
+
+def test_rotor_plant_through_fmpy_matches_the_core(fmu_dir):
+    """fmpy.simulate_fmu, paper_x with a stuck rotor and a weak one, hover thrust and a roll
+    command beyond the rotors (tau_phi = 20 N): the mixer is saturated at every step, every thrust
+    is in [0, f_max], and states and rotor outputs are those of the core Plant to 1e-12."""
+    inputs = {"tau_T": 19.6, "tau_phi": 20.0, "tau_theta": -1.0, "tau_psi": 0.05}
+    res = simulate_fmu(str(fmu_path(PLANT, fmu_dir)), start_values={**PARAMS, **inputs}, stop_time=0.3,
+                       step_size=H, output_interval=H, output=STATES + ROTOR_OUT, validate=True)
+    assert len(res) == 301
+    f = np.column_stack([res[n] for n in ROTOR_OUT[:4]])
+    assert np.all(f >= 0.0) and np.all(f <= 8.55)
+    assert np.all(res["mixer_saturated"] == 1.0)
+
+    plant = Plant(replace_flat(PlantParameters(), PARAMS))
+    torques = (inputs["tau_phi"], inputs["tau_theta"], inputs["tau_psi"])
+    plant.start_rotors(inputs["tau_T"], torques)
+    plant.update_outputs(0.0, inputs["tau_T"], torques)
+    rows = [plant.x + plant.f + [plant.mixer_saturated]]
+    for k in range(300):
+        plant.step(k * H, H, inputs["tau_T"], torques)
+        rows.append(plant.x + plant.f + [plant.mixer_saturated])
+    want = np.array(rows)
+    got = np.column_stack([res[n] for n in STATES + ROTOR_OUT])
+    assert np.allclose(got, want, rtol=1e-12, atol=1e-12), np.abs(got - want).max()
+    assert want[-1, 0] > 0.1  # it rolled: the run is not trivial
+    assert np.all(want[101:, 13] == want[100, 13])  # rotor 2 stuck from 0.1 s
+
+
+def _drive(inst: FmuInstance, k0: int, n: int) -> list[bytes]:
+    """n steps from t_k0 with varying commands; every output packed after each step."""
+    names = ["tau_T", "tau_phi", "tau_theta", "tau_psi"]
+    outs = STATES + ROTOR_OUT + [f"u_f_{i}" for i in range(1, 7)]
+    rows = []
+    for k in range(k0, k0 + n):
+        t = k * H
+        inst.set(names, [20.0 + 4 * math.sin(9 * t), 3 * math.sin(5 * t), 2 * math.cos(4 * t), 0.2 * math.sin(3 * t)])
+        inst.do_step(t, H)
+        rows.append(struct.pack(f"{len(outs)}d", *inst.get(outs)))
+    return rows
+
+
+def test_fmu_state_round_trips_the_motor_states(fmu_dir):
+    """paper_x with motor lag: get/serialize the state after 150 steps; replaying from it, in the
+    same instance and in a fresh one left at the defaults (actuation 'channel'), gives the same
+    outputs bitwise."""
+    path = fmu_path(PLANT, fmu_dir)
+    a = FmuInstance(path, "rotors_a")
+    fresh = FmuInstance(path, "rotors_fresh")
+    try:
+        a.instantiate()
+        a.setup(0.0, 10.0)
+        a.enter_init()
+        a.set_parameters(PARAMS)
+        a.exit_init()
+        _drive(a, 0, 150)
+        state = a.get_state()
+        blob = a.serialize_state(state)
+        first = _drive(a, 150, 100)
+        assert len(set(first)) == len(first)  # the outputs move
+
+        a.set_state(state)
+        assert _drive(a, 150, 100) == first
+
+        fresh.instantiate()
+        fresh.setup(0.0, 10.0)
+        fresh.enter_init()
+        fresh.exit_init()
+        fresh.set_state(fresh.deserialize_state(blob))
+        assert fresh.get_value("actuation") == b"rotors"
+        assert _drive(fresh, 150, 100) == first
+    finally:
+        a.close()
+        fresh.close()
