@@ -76,6 +76,16 @@ PARAMETER_DOCS = {
     "scheme": (None, "'FTCFB' (paper), 'CFB' or 'DSC' baseline"),
     "trigger": (None, "'event' (relative threshold, eq. 16) or 'time' (transmit every step)"),
     "n_sub": (None, "internal RK4 sub-steps per communication step"),
+    # flight profile (issue 8); each default switches its mechanism off (controller_fmu/README.md)
+    "beta_form": (None, "intermediate law: 'tanh' (eq. 15) or 'linear' (-(1+mu)(alpha2 + s1 tanh(zeta2 s1/kappa)))"),
+    "Gamma_max": ("1", "projection bound of Gamma_hat, eq. (14) (inf: none)"),
+    "f_max": ("N", "per-rotor thrust limit of the actuator-aware saturation, commanded units (0: off)"),
+    "k_m": ("m", "rotor yaw moment per newton of thrust, for the saturation's mixer"),
+    "rotor_layout": (None, "rotor layout of the saturation's mixer: 'x' or 'plus'"),
+    "aw_gain": ("1", "anti-windup gain on z2 of (u_sat - u_a), in [0, 1] (0: off)"),
+    "wn_d": ("rad/s", "natural frequency of the limited command filter on phi_d, theta_d (0: off, eq. 4 differentiator)"),
+    "rate_d": ("rad/s", "rate limit of the command filter on phi_d, theta_d (inf: none)"),
+    "t_ramp": ("s", "shaped start: psi, z, x, y references blend from the initial state over t_ramp (0: off)"),
 }
 
 _MEAS = CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)
@@ -98,18 +108,22 @@ EXTRA_PARAMETERS = [
 
 _FT = _INPUT_NAMES  # direct feedthrough: the sample at t_k determines the outputs at t_k
 OUTPUTS = (
-    [Var("tau_T", "output", "continuous", "N", "total thrust command (held between events)", depends_on=_FT),
-     Var("tau_phi", "output", "continuous", "N", "roll input u_a_1 (held)", depends_on=_FT),
-     Var("tau_theta", "output", "continuous", "N", "pitch input u_a_2 (held)", depends_on=_FT),
-     Var("tau_psi", "output", "continuous", "N.m", "yaw torque u_a_3 (held)", depends_on=_FT),
-     Var("phi_d", "output", "continuous", "rad", "desired roll from the position loop", depends_on=_FT),
-     Var("theta_d", "output", "continuous", "rad", "desired pitch from the position loop", depends_on=_FT)]
+    [Var("tau_T", "output", "continuous", "N", "total thrust command (held between events; rotor-feasible with f_max > 0)", depends_on=_FT),
+     Var("tau_phi", "output", "continuous", "N", "roll input u_a_1 (held; rotor-feasible with f_max > 0)", depends_on=_FT),
+     Var("tau_theta", "output", "continuous", "N", "pitch input u_a_2 (held; rotor-feasible with f_max > 0)", depends_on=_FT),
+     Var("tau_psi", "output", "continuous", "N.m", "yaw torque u_a_3 (held; rotor-feasible with f_max > 0)", depends_on=_FT),
+     Var("phi_d", "output", "continuous", "rad", "roll reference of the attitude loop (command-filtered with wn_d > 0)", depends_on=_FT),
+     Var("theta_d", "output", "continuous", "rad", "pitch reference of the attitude loop (command-filtered with wn_d > 0)", depends_on=_FT),
+     Var("phi_d_raw", "output", "continuous", "rad", "desired roll of the position-to-attitude conversion, before any filter", depends_on=_FT),
+     Var("theta_d_raw", "output", "continuous", "rad", "desired pitch of the position-to-attitude conversion, before any filter", depends_on=_FT)]
     + [Var(f"u_a_{i}", "output", "continuous", u, f"held channel input u_a of channel {i} ({c}), eq. (26)",
            depends_on=_FT) for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
     + [Var(f"beta_{i}", "output", "continuous", u, f"intermediate law beta of channel {i} ({c}), eq. (15)",
            depends_on=_FT) for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
     + [Var(f"v1_{i}", "output", "continuous", u, f"tracking error eta - eta_d of channel {i} ({c})",
            depends_on=_FT) for i, (c, u) in enumerate(zip(CHANNELS, _POS), start=1)]
+    + [Var(f"u_sat_{i}", "output", "continuous", u, f"what the saturation and limits realise of u_a of channel {i} ({c})",
+           depends_on=_FT) for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
     + [Var(f"event_{i}", "output", "discrete", None, f"channel {i} ({c}) transmits at this sample",
            type="Boolean", depends_on=_FT) for i, c in enumerate(CHANNELS, start=1)]
     + [Var(f"n_tx_{i}", "output", "discrete", None, f"transmissions of channel {i} ({c}) up to this sample",
@@ -123,8 +137,9 @@ OUTPUTS = (
 # The Real outputs at the current sample as indices into the kernels' output buffer (ob of
 # controller_fmu/kernels.py): fmi2GetReal picks them from one list made per sample
 # (fmu_common/variables.py, FastRealAccess), the same values the properties below return.
-REAL_BLOCK = {"tau_T": K.O_TAU, "tau_phi": K.O_UA, "tau_theta": K.O_UA + 1, "tau_psi": K.O_UA + 2,
-              "phi_d": K.O_ETAD, "theta_d": K.O_ETAD + 1,
+REAL_BLOCK = {"tau_T": K.O_CMD, "tau_phi": K.O_CMD + 1, "tau_theta": K.O_CMD + 2, "tau_psi": K.O_CMD + 3,
+              "phi_d": K.O_ETAD, "theta_d": K.O_ETAD + 1, "phi_d_raw": K.O_RAW, "theta_d_raw": K.O_RAW + 1,
+              **{f"u_sat_{i + 1}": K.O_USAT + i for i in range(6)},
               **{f"u_a_{i + 1}": K.O_UA + i for i in range(6)},
               **{f"beta_{i + 1}": K.O_BETA + i for i in range(6)},
               **{f"v1_{i + 1}": K.O_V1 + i for i in range(6)}}
@@ -157,7 +172,8 @@ class EventTriggeredControllerAdapter(FmiGuard, FmuStateMixin, FastRealAccess, F
     # FMU state (fmu_common/state.py)
     def _state_snapshot(self) -> dict:
         c = self._core
-        return {"params": dataclass_to_plain(c.p), "X": array_to_plain(c.X), "u_a": array_to_plain(c.u_a),
+        return {"params": dataclass_to_plain(c.p), "X": array_to_plain(c.X), "A": array_to_plain(c.A),
+                "u_a": array_to_plain(c.u_a),
                 "transmissions": array_to_plain(c.transmissions), "initialized": bool(c.initialized),
                 "time": float(self._time), "out": _output_to_plain(self._out),
                 "failure": self._failure, "phase": self._phase}
@@ -168,6 +184,11 @@ class EventTriggeredControllerAdapter(FmiGuard, FmuStateMixin, FastRealAccess, F
         if X.shape != (N_STATES,) or u_a.shape != (6,) or tx.shape != (6,):
             raise ValueError("controller state arrays have the wrong shape")
         core.X, core.u_a, core.transmissions = X, u_a, tx
+        if "A" in s:
+            A = _array(s["A"])
+            if A.shape != (K.N_AUX,):
+                raise ValueError("controller state arrays have the wrong shape")
+            core.A = A
         core.initialized = bool(s["initialized"])
         out = _output_from_plain(s["out"])
 
@@ -252,17 +273,20 @@ def _collect_parameters(slave) -> ControllerParameters:
 # Outputs at the current sample, each one function of the cached ControlOutput (fmi2GetReal
 # calls these once per variable, so they are kept to one call each).
 _GETTERS = {
-    "tau_T": lambda self: self.output().tau_T,
-    "tau_phi": lambda self: self.output().u_a[0],
-    "tau_theta": lambda self: self.output().u_a[1],
-    "tau_psi": lambda self: self.output().u_a[2],
+    "tau_T": lambda self: self.output().u_cmd[0],
+    "tau_phi": lambda self: self.output().u_cmd[1],
+    "tau_theta": lambda self: self.output().u_cmd[2],
+    "tau_psi": lambda self: self.output().u_cmd[3],
     "phi_d": lambda self: self.output().eta_d[0],
     "theta_d": lambda self: self.output().eta_d[1],
+    "phi_d_raw": lambda self: self.output().att_raw[0],
+    "theta_d_raw": lambda self: self.output().att_raw[1],
 }
 for _i in range(6):
     _GETTERS[f"u_a_{_i + 1}"] = lambda self, i=_i: self.output().u_a[i]
     _GETTERS[f"beta_{_i + 1}"] = lambda self, i=_i: self.output().beta[i]
     _GETTERS[f"v1_{_i + 1}"] = lambda self, i=_i: self.output().v1[i]
+    _GETTERS[f"u_sat_{_i + 1}"] = lambda self, i=_i: self.output().u_sat[i]
     _GETTERS[f"event_{_i + 1}"] = lambda self, i=_i: bool(self.output().events[i])
     _GETTERS[f"n_tx_{_i + 1}"] = lambda self, i=_i: int(self._core.transmissions[i] + self.output().events[i])
 for _name, _fn in _GETTERS.items():

@@ -45,6 +45,8 @@ _JIT = BACKEND == "numba"
 _VIEWS = (("u_a", K.O_UA), ("beta", K.O_BETA), ("alpha1", K.O_A1), ("alpha2", K.O_A2), ("v1", K.O_V1),
           ("zeta2", K.O_Z2), ("eta_d", K.O_ETAD), ("eta_d_dot", K.O_ETADD), ("eta", K.O_ETA),
           ("eta_dot", K.O_ETADOT))
+# flight-profile fields: (name, offset, length)
+_FLIGHT_VIEWS = (("u_sat", K.O_USAT, 6), ("u_cmd", K.O_CMD, 4), ("att_raw", K.O_RAW, 2))
 _derivative = python_function(K.derivative)
 _attitude_reference = python_function(K.attitude_reference)
 
@@ -73,6 +75,11 @@ class ControlOutput:
     # sample held for advance()
     eta: np.ndarray
     eta_dot: np.ndarray
+    # flight profile (issue 8); with its mechanisms off, u_sat = u_a, u_cmd = (tau_T, u_a_1..3)
+    # and att_raw = eta_d[:2]
+    u_sat: np.ndarray  # per channel, what the actuators and limits realise of u_a
+    u_cmd: np.ndarray  # commands sent: tau_T [N], tau_phi, tau_theta [N], tau_psi [N m]
+    att_raw: np.ndarray  # phi_d, theta_d of the conversion, before the command filter, rad
 
 
 class _View:
@@ -103,8 +110,10 @@ class _KernelOutput(ControlOutput):
     for _name, _off in _VIEWS:
         locals()[_name] = _View(_name, _off, _off + 6)
     fuzzy_S = _View("fuzzy_S", K.O_S, K.O_S + 3)
+    for _name, _off, _len in _FLIGHT_VIEWS:
+        locals()[_name] = _View(_name, _off, _off + _len)
     tau_T = _TauT()
-    del _name, _off
+    del _name, _off, _len
 
     def __init__(self, t: float, ob, ev) -> None:  # noqa: D107 - not the dataclass __init__
         self.t = t
@@ -146,6 +155,7 @@ class Controller:
             self._P = P
             self._W = [[0.0] * N_STATES for _ in range(5)]
         self.X = np.zeros(N_STATES)
+        self.A = np.zeros(K.N_AUX)
         self.u_a = np.zeros(6)
         self.transmissions = np.zeros(6, dtype=np.int64)
         self.initialized = False
@@ -158,6 +168,15 @@ class Controller:
     @X.setter
     def X(self, value) -> None:
         self._X = _buffer(value, N_STATES, "X")
+
+    @property
+    def A(self) -> np.ndarray:
+        """Flight-profile constants fixed at the first sample (kernels.py: A_OFF, A_T0)."""
+        return self._A if _JIT else np.array(self._A)
+
+    @A.setter
+    def A(self, value) -> None:
+        self._A = _buffer(value, K.N_AUX, "A")
 
     @property
     def u_a(self) -> np.ndarray:
@@ -198,14 +217,14 @@ class Controller:
             ob = np.empty(K.N_OUT)
             ev = np.empty(6, dtype=np.bool_)
             try:
-                K.evaluate(self._P, self._X, self._u_a, self._tx, self.initialized, s, ob, ev)
+                K.evaluate(self._P, self._X, self._A, self._u_a, self._tx, self.initialized, t, s, ob, ev)
             except TypeError:  # not all floats (ints, a mix): the kernel takes 20 floats
                 s = tuple(float(v) for v in s)
-                K.evaluate(self._P, self._X, self._u_a, self._tx, self.initialized, s, ob, ev)
+                K.evaluate(self._P, self._X, self._A, self._u_a, self._tx, self.initialized, float(t), s, ob, ev)
         else:
             ob = [0.0] * K.N_OUT
             ev = [False] * 6
-            K.evaluate(self._P, self._X, self._u_a, self._tx, self.initialized, s, ob, ev)
+            K.evaluate(self._P, self._X, self._A, self._u_a, self._tx, self.initialized, t, s, ob, ev)
         return _KernelOutput(t, ob, ev)
 
     def _native(self, out: ControlOutput):
@@ -217,6 +236,8 @@ class Controller:
             buf[off:off + 6] = getattr(out, name)
         buf[K.O_S:K.O_S + 3] = out.fuzzy_S
         buf[K.O_TAU] = out.tau_T
+        for name, off, n in _FLIGHT_VIEWS:
+            buf[off:off + n] = getattr(out, name)
         ev = np.array(out.events, dtype=np.bool_)
         return (buf, ev) if _JIT else (buf.tolist(), ev.tolist())
 

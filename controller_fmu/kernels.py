@@ -10,6 +10,7 @@ is available (fmu_common.accel); otherwise it runs as it is. Channels i = 0..5 a
 
 - P, the parameters (pack_parameters; offsets _R.. below, 6 entries per channel vector),
 - X, the continuous state (offsets _EPS1.., N_STATES entries),
+- A, the flight profile's constants fixed at the first sample (shaped start, N_AUX entries),
 - s, the sample (eta, eta_dot, ref, ref_dot) as one tuple of N_SAMPLE floats,
 - ob, the output of a sample (offsets O_UA.., N_OUT entries), ev its six event flags.
 
@@ -21,7 +22,8 @@ import math
 
 from fmu_common.accel import entry, helper, types
 
-from .parameters import ATTITUDE_REFERENCE_SOURCES, SCHEMES, TRIGGER_MODES, ControllerParameters
+from .parameters import (ATTITUDE_REFERENCE_SOURCES, BETA_FORMS, ROTOR_LAYOUTS, SCHEMES, TRIGGER_MODES,
+                         ControllerParameters)
 
 # --- continuous state X: filter (eps1 = alpha1c, eps2 = alpha1c_dot), error compensation z,
 # estimates Lambda_hat (6) and Gamma_hat (3), the phi_d/theta_d differentiator (w1, w2)
@@ -29,10 +31,18 @@ _EPS1, _EPS2, _Z1, _Z2, _LAM = 0, 6, 12, 18, 24
 _GAM, _W1, _W2 = 30, 33, 35
 N_STATES = 37
 
+# --- flight-profile constants A, set at the first sample: the offsets eta0 - ref(t0) and
+# eta_dot0 - ref_dot(t0) of (psi, z, x, y) and t0, for the shaped start
+A_OFF, A_DOFF, A_T0 = 0, 4, 8
+N_AUX = 9
+
 # --- output buffer of one sample
 O_UA, O_BETA, O_A1, O_A2, O_V1, O_Z2, O_ETAD, O_ETADD, O_ETA, O_ETADOT = (6 * k for k in range(10))
 O_S, O_TAU = 60, 63
-N_OUT = 64
+# flight profile: u_sat (6, what the saturation and the limits let through, per channel), the
+# actuator commands (tau_T, tau_phi, tau_theta, tau_psi) and phi_d, theta_d before the filter
+O_USAT, O_CMD, O_RAW = 64, 70, 74
+N_OUT = 76
 
 # --- sample tuple: eta (6), eta_dot (6), ref = (psi_d, z_d, x_d, y_d), ref_dot (4)
 S_ETA, S_ETADOT, S_REF, S_REFDOT = 0, 6, 12, 16
@@ -45,10 +55,14 @@ _VECTORS = ("R", "L1", "L2", "p1", "p2", "q1", "q2", "r1", "r2", "k1", "l1", "mu
  _GI, _GRHO, _K2, _L2A, _H) = (6 * k for k in range(len(_VECTORS)))
 _SC = 6 * len(_VECTORS)
 (_N, _MG, _FLOOR, _TILT, _RD, _L1D, _L2D, _WIDTH, _SCHEME, _TRIGGER, _ATTSRC, _NSUB, _NC) = range(_SC, _SC + 13)
-_CENTERS = _SC + 13  # the fuzzy centres follow
+# flight profile: scalars, then the rotor geometry (x_j, y_j, spin_j of the four rotors)
+(_BFORM, _GMAX, _FMAX, _KM, _ARM, _AW, _WND, _RATED, _TRAMP) = range(_SC + 13, _SC + 22)
+_ROTX, _ROTY, _SPIN = _SC + 22, _SC + 26, _SC + 30
+_CENTERS = _SC + 34  # the fuzzy centres follow
 FTCFB, CFB, DSC = (float(SCHEMES.index(s)) for s in ("FTCFB", "CFB", "DSC"))
 TIME_TRIGGERED = float(TRIGGER_MODES.index("time"))
 TRANSMITTED = float(ATTITUDE_REFERENCE_SOURCES.index("transmitted"))
+LINEAR = float(BETA_FORMS.index("linear"))
 
 
 def pack_parameters(p: ControllerParameters) -> list[float]:
@@ -66,6 +80,13 @@ def pack_parameters(p: ControllerParameters) -> list[float]:
           float(SCHEMES.index(p.scheme)), float(TRIGGER_MODES.index(p.trigger)),
           float(ATTITUDE_REFERENCE_SOURCES.index(p.attitude_reference)), float(p.n_sub),
           float(len(p.fuzzy_centers))]
+    P += [float(BETA_FORMS.index(p.beta_form)), p.Gamma_max, p.f_max, p.k_m, p.a, p.aw_gain, p.wn_d, p.rate_d,
+          p.t_ramp]
+    # rotor j at 45 + 90 j deg ("x") or 90 j deg ("plus") from the body x axis, spins alternating
+    first = {"x": 45.0, "plus": 0.0}[p.rotor_layout]
+    ROTOR_LAYOUTS.index(p.rotor_layout)  # the table above covers every layout
+    ang = [math.radians(first + 90.0 * j) for j in range(4)]
+    P += [p.a * math.cos(t) for t in ang] + [p.a * math.sin(t) for t in ang] + [1.0, -1.0, 1.0, -1.0]
     P += [float(c) for c in p.fuzzy_centers]
     return P
 
@@ -153,6 +174,85 @@ def attitude_reference(P, u4, u5, u6, psi):
     return tau_T, phi_d, theta_d
 
 
+# ----------------------------------------------------------------------------- flight profile
+@helper
+def fit_share(base, d, f_max):
+    """Largest s in [0, 1] with base + s*d in [0, f_max] (base in range)."""
+    if d > 0.0:
+        return min(1.0, max(0.0, (f_max - base) / d))
+    if d < 0.0:
+        return min(1.0, max(0.0, -base / d))
+    return 1.0
+
+
+@helper
+def mixer_saturate(P, T, tau_phi, tau_theta, tau_psi):
+    """The commands that four rotors in [0, f_max] can give (actuator-aware saturation): rotor
+    thrusts f_j = T/4 + r_j + y_j with the roll/pitch part r_j = (M_x y_j - M_y x_j)/(2a^2) and
+    the yaw part y_j = M_z s_j/(4 k_m), (M_x, M_y, M_z) = (a tau_phi, a tau_theta, tau_psi).
+    Priorities as in flight stacks: roll/pitch first (scaled by one factor, so the direction is
+    kept, only if no collective thrust fits it), then the collective thrust (moved as little as
+    the roll/pitch part needs), then yaw (scaled to the room left). Measured: with the collective
+    first the loop diverged (docs/evidence/flight/DESIGN.md). Returns (tau_T, tau_phi,
+    tau_theta, tau_psi) of the rotor thrusts that result."""
+    f_max, a, km = P[_FMAX], P[_ARM], P[_KM]
+    c = 1.0 / (2.0 * a * a)
+    Mx, My = a * tau_phi, a * tau_theta
+    rmin = math.inf
+    rmax = -math.inf
+    for j in range(4):
+        r = (Mx * P[_ROTY + j] - My * P[_ROTX + j]) * c
+        rmin = min(rmin, r)
+        rmax = max(rmax, r)
+    s_rp = 1.0
+    if rmax - rmin > f_max:  # no collective thrust fits: scale roll/pitch to the full span
+        s_rp = f_max / (rmax - rmin)
+    # collective T/4 within [-s rmin, f_max - s rmax], as close to the demand as it allows
+    base = min(max(0.25 * T, -s_rp * rmin), f_max - s_rp * rmax)
+    s_y = 1.0
+    for j in range(4):
+        f0 = base + s_rp * (Mx * P[_ROTY + j] - My * P[_ROTX + j]) * c
+        s_y = min(s_y, fit_share(min(max(f0, 0.0), f_max), tau_psi * P[_SPIN + j] / (4.0 * km), f_max))
+    T_s = 0.0
+    Mx_s = 0.0
+    My_s = 0.0
+    Mz_s = 0.0
+    for j in range(4):
+        f = base + s_rp * (Mx * P[_ROTY + j] - My * P[_ROTX + j]) * c + s_y * tau_psi * P[_SPIN + j] / (4.0 * km)
+        f = min(max(f, 0.0), f_max)
+        T_s += f
+        Mx_s += P[_ROTY + j] * f
+        My_s -= P[_ROTX + j] * f
+        Mz_s += km * P[_SPIN + j] * f
+    return T_s, Mx_s / a, My_s / a, Mz_s
+
+
+@helper
+def shaped_reference(P, A, t, s, k):
+    """Reference k of (psi_d, z_d, x_d, y_d) and its derivative; with t_ramp > 0 the shaped
+    start r + e0 sigma(x) + e0_dot t_ramp beta(x), x = (t - t0)/t_ramp in [0, 1], with
+    sigma = 1 - 3x^2 + 2x^3 and beta = x (1 - x)^2 (Hermite blends: at t0 the shaped reference
+    and its derivative are the measured eta0, eta_dot0; at t0 + t_ramp both join the reference)."""
+    r, r_dot = s[S_REF + k], s[S_REFDOT + k]
+    T = P[_TRAMP]
+    if T > 0.0:
+        x = (t - A[A_T0]) / T
+        if x < 1.0:
+            x = max(x, 0.0)
+            e0, e0_dot = A[A_OFF + k], A[A_DOFF + k]
+            r = r + e0 * (1.0 - x * x * (3.0 - 2.0 * x)) + e0_dot * T * x * (1.0 - x) * (1.0 - x)
+            r_dot = r_dot - e0 * 6.0 * x * (1.0 - x) / T + e0_dot * (1.0 - x) * (1.0 - 3.0 * x)
+    return r, r_dot
+
+
+@helper
+def command_filter_dot(w1, w2, target, wn, rate, mag):
+    """Magnitude- and rate-limited second-order command filter (Farrell, Polycarpou, Sharma and
+    Dong, IEEE TAC 54(6), 2009, Fig. 2), damping 1: w2' = 2 wn (S_rate(wn/2 (S_mag(target) - w1)) - w2)."""
+    v = 0.5 * wn * (min(max(target, -mag), mag) - w1)
+    return 2.0 * wn * (min(max(v, -rate), rate) - w2)
+
+
 # ----------------------------------------------------------------------------- output function
 @helper
 def alpha1_of(P, X, i, eta_i, eta_d, eta_d_dot):
@@ -178,15 +278,21 @@ def laws(P, X, i, eta_i, eta_dot_i, eta_d, eta_d_dot, S, fuzzy, ob):
                + P[_GI + i] * X[_LAM + i])
     if fuzzy:
         h = P[_H + i]
-        bracket = bracket + zeta2 * X[_GAM + i] * S / (2.0 * (h * h))
+        G = X[_GAM + i]
+        if G > P[_GMAX]:  # projection (flight profile); never true with Gamma_max = inf
+            G = P[_GMAX]
+        bracket = bracket + zeta2 * G * S / (2.0 * (h * h))
     alpha2 = bracket / P[_GRHO + i]
     mu, kappa, s1 = P[_MU + i], P[_KAPPA + i], P[_S1 + i]
     ob[O_V1 + i] = v1
     ob[O_A1 + i] = alpha1
     ob[O_Z2 + i] = zeta2
     ob[O_A2 + i] = alpha2
-    ob[O_BETA + i] = -(1.0 + mu) * (alpha2 * math.tanh(zeta2 * alpha2 / kappa)
-                                    + s1 * math.tanh(zeta2 * s1 / kappa))
+    if P[_BFORM] == LINEAR:
+        ob[O_BETA + i] = -(1.0 + mu) * (alpha2 + s1 * math.tanh(zeta2 * s1 / kappa))
+    else:
+        ob[O_BETA + i] = -(1.0 + mu) * (alpha2 * math.tanh(zeta2 * alpha2 / kappa)
+                                        + s1 * math.tanh(zeta2 * s1 / kappa))
 
 
 @helper
@@ -199,28 +305,44 @@ def trigger(P, i, u_a, always, ob, ev):
 
 
 @helper
-def initialize(P, X, s, ob):
-    """Filters at their inputs (alpha1c(t0) = alpha1(t0)), compensation and estimates at zero."""
+def initialize(P, X, A, t, s, ob):
+    """Filters at their inputs (alpha1c(t0) = alpha1(t0)), compensation and estimates at zero;
+    the shaped start's offsets eta0 - ref(t0) and t0 into A."""
     for j in range(N_STATES):
         X[j] = 0.0
+    for k in range(4):
+        A[A_OFF + k] = s[S_ETA + 2 + k] - s[S_REF + k]
+        A[A_DOFF + k] = s[S_ETADOT + 2 + k] - s[S_REFDOT + k]
+    A[A_T0] = t
+    for i in range(2, 6):
+        ob[O_ETAD + i], ob[O_ETADD + i] = shaped_reference(P, A, t, s, i - 2)
     for i in range(3, 6):
-        X[_EPS1 + i] = alpha1_of(P, X, i, s[S_ETA + i], s[S_REF + i - 2], s[S_REFDOT + i - 2])[1]
+        X[_EPS1 + i] = alpha1_of(P, X, i, s[S_ETA + i], ob[O_ETAD + i], ob[O_ETADD + i])[1]
     # the first sample always transmits, so u_a(t0) = beta(t0) for either attitude source
     for i in range(3, 6):
-        laws(P, X, i, s[S_ETA + i], s[S_ETADOT + i], s[S_REF + i - 2], s[S_REFDOT + i - 2], 0.0, False, ob)
+        laws(P, X, i, s[S_ETA + i], s[S_ETADOT + i], ob[O_ETAD + i], ob[O_ETADD + i], 0.0, False, ob)
     _, phi_d, theta_d = attitude_reference(P, ob[O_BETA + 3], ob[O_BETA + 4], ob[O_BETA + 5], s[S_ETA + 2])
     X[_W1] = phi_d
     X[_W1 + 1] = theta_d
+    if P[_WND] > 0.0:  # the command filter starts at the measured attitude and rates
+        X[_W1] = s[S_ETA]
+        X[_W1 + 1] = s[S_ETA + 1]
+        X[_W2] = s[S_ETADOT]
+        X[_W2 + 1] = s[S_ETADOT + 1]
+        phi_d = X[_W1]
+        theta_d = X[_W1 + 1]
     X[_EPS1] = alpha1_of(P, X, 0, s[S_ETA], phi_d, 0.0)[1]
     X[_EPS1 + 1] = alpha1_of(P, X, 1, s[S_ETA + 1], theta_d, 0.0)[1]
-    X[_EPS1 + 2] = alpha1_of(P, X, 2, s[S_ETA + 2], s[S_REF], s[S_REFDOT])[1]
+    X[_EPS1 + 2] = alpha1_of(P, X, 2, s[S_ETA + 2], ob[O_ETAD + 2], ob[O_ETADD + 2])[1]
 
 
-def _evaluate(P, X, u_a, tx, initialized, s, ob, ev):
-    """Output at the sample s: ob and ev (see the module header); X changes only before the first
-    commit (not initialized), when the state follows the sample."""
+def _evaluate(P, X, A, u_a, tx, initialized, t, s, ob, ev):
+    """Output at the sample s at time t: ob and ev (see the module header); X and A change only
+    before the first commit (not initialized), when the state follows the sample."""
     if not initialized:
-        initialize(P, X, s, ob)
+        initialize(P, X, A, t, s, ob)
+    for i in range(2, 6):  # references of psi, z, x, y (shaped at the start with t_ramp > 0)
+        ob[O_ETAD + i], ob[O_ETADD + i] = shaped_reference(P, A, t, s, i - 2)
     first = True
     for i in range(6):
         if tx[i] != 0:
@@ -228,19 +350,22 @@ def _evaluate(P, X, u_a, tx, initialized, s, ob, ev):
     always = first or P[_TRIGGER] == TIME_TRIGGERED
     # position subsystem, eqs. (18)-(27)
     for i in range(3, 6):
-        laws(P, X, i, s[S_ETA + i], s[S_ETADOT + i], s[S_REF + i - 2], s[S_REFDOT + i - 2], 0.0, False, ob)
+        laws(P, X, i, s[S_ETA + i], s[S_ETADOT + i], ob[O_ETAD + i], ob[O_ETADD + i], 0.0, False, ob)
         trigger(P, i, u_a, always, ob, ev)
     # position-to-attitude conversion
     src = O_UA if P[_ATTSRC] == TRANSMITTED else O_BETA
     tau_T, phi_d, theta_d = attitude_reference(P, ob[src + 3], ob[src + 4], ob[src + 5], s[S_ETA + 2])
     ob[O_TAU] = tau_T
-    ob[O_ETAD] = phi_d
-    ob[O_ETAD + 1] = theta_d
+    ob[O_RAW] = phi_d
+    ob[O_RAW + 1] = theta_d
+    if P[_WND] > 0.0:  # the command filter's output and derivative are the attitude references
+        ob[O_ETAD] = X[_W1]
+        ob[O_ETAD + 1] = X[_W1 + 1]
+    else:
+        ob[O_ETAD] = phi_d
+        ob[O_ETAD + 1] = theta_d
     ob[O_ETADD] = X[_W2]
     ob[O_ETADD + 1] = X[_W2 + 1]
-    for i in range(2, 6):
-        ob[O_ETAD + i] = s[S_REF + i - 2]
-        ob[O_ETADD + i] = s[S_REFDOT + i - 2]
     for i in range(6):
         ob[O_ETA + i] = s[S_ETA + i]
         ob[O_ETADOT + i] = s[S_ETADOT + i]
@@ -257,6 +382,36 @@ def _evaluate(P, X, u_a, tx, initialized, s, ob, ev):
     for i in range(3):
         laws(P, X, i, s[S_ETA + i], s[S_ETADOT + i], ob[O_ETAD + i], ob[O_ETADD + i], ob[O_S + i], True, ob)
         trigger(P, i, u_a, always, ob, ev)
+    actuator_commands(P, s[S_ETA + 2], ob)
+
+
+@helper
+def actuator_commands(P, psi, ob):
+    """The commands sent (O_CMD) and, per channel, what of u_a they realise (O_USAT): with
+    f_max > 0 the rotor-feasible commands (mixer_saturate); for z, x, y the forces that tau_T
+    and the attitude references give (the inverse of the conversion, so tilt_max, thrust_floor
+    and the command filter count too, when aw_gain > 0)."""
+    T, tp, tt, ts = ob[O_TAU], ob[O_UA], ob[O_UA + 1], ob[O_UA + 2]
+    if P[_FMAX] > 0.0:
+        T, tp, tt, ts = mixer_saturate(P, T, tp, tt, ts)
+    ob[O_CMD] = T
+    ob[O_CMD + 1] = tp
+    ob[O_CMD + 2] = tt
+    ob[O_CMD + 3] = ts
+    ob[O_USAT] = tp
+    ob[O_USAT + 1] = tt
+    ob[O_USAT + 2] = ts
+    if P[_AW] > 0.0:
+        cf, sf = math.cos(ob[O_ETAD]), math.sin(ob[O_ETAD])
+        ct, st = math.cos(ob[O_ETAD + 1]), math.sin(ob[O_ETAD + 1])
+        cp, sp = math.cos(psi), math.sin(psi)
+        hx, hy = T * cf * st, T * sf  # the horizontal force in the psi frame
+        ob[O_USAT + 3] = T * cf * ct - P[_MG]
+        ob[O_USAT + 4] = hx * cp + hy * sp
+        ob[O_USAT + 5] = hx * sp - hy * cp
+    else:
+        for i in range(3, 6):
+            ob[O_USAT + i] = ob[O_UA + i]
 
 
 # ----------------------------------------------------------------------------- state update
@@ -287,15 +442,24 @@ def derivative(P, X, ob, dX):
         else:  # eqs. (6), (12), (19), (23)
             dX[_Z1 + i] = -P[_P1 + i] * z1 + z2 + (eps1 - alpha1) - P[_R1 + i] * sig(z1, n)
             dX[_Z2 + i] = -P[_P2 + i] * z2 - z1 - P[_R2 + i] * sig(z2, n)
+            if P[_AW] > 0.0:  # anti-windup: z2 takes up what the actuators could not give
+                dX[_Z2 + i] += P[_AW] * P[_GRHO + i] * (ob[O_USAT + i] - ob[O_UA + i])
         dX[_LAM + i] = P[_K1 + i] * P[_GI + i] * zeta2 - P[_L1A + i] * X[_LAM + i]  # eqs. (13), (24)
         if i < 3:  # eq. (14)
             h = P[_H + i]
             dX[_GAM + i] = P[_K2 + i] * (zeta2 * zeta2) * ob[O_S + i] / (2.0 * (h * h)) - P[_L2A + i] * X[_GAM + i]
-    # phi_d_dot, theta_d_dot: the filter (4) fed with phi_d, theta_d
+            if X[_GAM + i] >= P[_GMAX] and dX[_GAM + i] > 0.0:  # projection onto [0, Gamma_max]
+                dX[_GAM + i] = 0.0
+    # phi_d_dot, theta_d_dot: the filter (4) fed with phi_d, theta_d; or the flight profile's
+    # magnitude- and rate-limited command filter, whose output is then the reference itself
+    wn = P[_WND]
     for j in range(2):
         w1, w2 = X[_W1 + j], X[_W2 + j]
         dX[_W1 + j] = w2
-        dX[_W2 + j] = finite_time_filter_dot(w1, w2, ob[O_ETAD + j], P[_RD], P[_L1D], P[_L2D])
+        if wn > 0.0:
+            dX[_W2 + j] = command_filter_dot(w1, w2, ob[O_RAW + j], wn, P[_RATED], P[_TILT])
+        else:
+            dX[_W2 + j] = finite_time_filter_dot(w1, w2, ob[O_ETAD + j], P[_RD], P[_L1D], P[_L2D])
 
 
 def _advance(P, X, ob, h, W):
@@ -318,6 +482,10 @@ def _advance(P, X, ob, h, W):
         derivative(P, Xs, ob, k4)
         for j in range(N_STATES):
             X[j] = X[j] + sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        gmax = P[_GMAX]
+        if gmax < math.inf:  # projection: the RK4 stages may step past the bound
+            for j in range(3):
+                X[_GAM + j] = min(X[_GAM + j], gmax)
 
 
 def _commit(u_a, tx, ob, ev):
@@ -335,6 +503,7 @@ if _t is None:
 else:
     _vec = _t.float64[::1]
     _sample = _t.UniTuple(_t.float64, N_SAMPLE)
-    evaluate = entry(_t.void(_vec, _vec, _vec, _t.int64[::1], _t.boolean, _sample, _vec, _t.boolean[::1]))(_evaluate)
+    evaluate = entry(_t.void(_vec, _vec, _vec, _vec, _t.int64[::1], _t.boolean, _t.float64, _sample, _vec,
+                             _t.boolean[::1]))(_evaluate)
     advance = entry(_t.void(_vec, _vec, _vec, _t.float64, _t.float64[:, ::1]))(_advance)
     commit = entry(_t.void(_vec, _t.int64[::1], _vec, _t.boolean[::1]))(_commit)

@@ -16,6 +16,8 @@ N_CHANNELS = 6
 SCHEMES = ("FTCFB", "CFB", "DSC")
 TRIGGER_MODES = ("event", "time")
 ATTITUDE_REFERENCE_SOURCES = ("transmitted", "intermediate")
+BETA_FORMS = ("tanh", "linear")
+ROTOR_LAYOUTS = ("x", "plus")
 
 
 def _rep(v: float, n: int = N_CHANNELS) -> tuple[float, ...]:
@@ -87,6 +89,33 @@ class ControllerParameters:
     # near 283 rad/s: one RK4 step of 1 ms (h*|s| = 0.28) resolves them; at the 1 ms scenario
     # step the results did not change with 1, 2, 4 or 8 sub-steps (docs/DEPARTURES.md)
     n_sub: int = 1
+    # --- flight profile (issue 8; not in the paper). Every default switches its mechanism off,
+    # so the defaults compute what the paper profile computed before these existed ---
+    # form of the intermediate law: "tanh" is eq. (15), beta = -(1+mu)(alpha2 tanh(zeta2 alpha2/
+    # kappa) + s1 tanh(zeta2 s1/kappa)), whose sign is that of -zeta2 whatever alpha2 says, so a
+    # bias is only rejected with a standing error; "linear" is beta = -(1+mu)(alpha2 +
+    # s1 tanh(zeta2 s1/kappa)), so the estimate g_i Lambda_hat_i in alpha2 acts on u directly
+    beta_form: str = "tanh"
+    # projection bound of Gamma_hat (eq. 14): Gamma_hat stays in [0, Gamma_max]; inf: eq. (14)
+    Gamma_max: float = math.inf  # 1
+    # actuator-aware saturation: per-rotor thrust limit of the commanded thrusts (the controller's
+    # units, before the loss of effectiveness); 0 turns it off. The controller mixes (tau_T,
+    # tau_phi, tau_theta, tau_psi) to four rotors (layout, arm a, k_m), keeps each in [0, f_max]
+    # with tau_T first, then roll/pitch scaled together, then yaw, and outputs what fits
+    f_max: float = 0.0  # N
+    k_m: float = 0.016  # m, yaw moment per newton of rotor thrust (used when f_max > 0)
+    rotor_layout: str = "x"
+    # anti-windup through the error compensation: z2_i' gets aw_gain*g_i*rho_c_i*(u_sat_i - u_a_i)
+    # (u_sat: what the saturation, tilt_max and the attitude-reference filter let through); 0: off
+    aw_gain: float = 0.0  # 1
+    # magnitude- and rate-limited command filter on phi_d, theta_d (Farrell et al.'s second-order
+    # filter, damping 1, natural frequency wn_d, magnitude tilt_max, rate rate_d); its output and
+    # derivative become the attitude references. 0: phi_d, theta_d raw, derivative from eq. (4)
+    wn_d: float = 0.0  # rad/s
+    rate_d: float = math.inf  # rad/s
+    # shaped start: the psi, z, x, y references start at the measured initial state and blend into
+    # the reference with 1 - (3 s^2 - 2 s^3), s = t/t_ramp (C1); 0: off
+    t_ramp: float = 0.0  # s
 
     def __post_init__(self) -> None:
         validate(self)
@@ -146,3 +175,12 @@ def validate(c: ControllerParameters) -> None:
     _check("attitude_reference", c.attitude_reference, c.attitude_reference in ATTITUDE_REFERENCE_SOURCES,
            str(ATTITUDE_REFERENCE_SOURCES))
     _check("n_sub", c.n_sub, isinstance(c.n_sub, int) and c.n_sub >= 1, "integers >= 1")
+    _check("beta_form", c.beta_form, c.beta_form in BETA_FORMS, str(BETA_FORMS))
+    _check("Gamma_max", c.Gamma_max, c.Gamma_max > 0, "(0, inf]")
+    _check("f_max", c.f_max, math.isfinite(c.f_max) and c.f_max >= 0, "[0, inf) (0: off)")
+    _check("k_m", c.k_m, math.isfinite(c.k_m) and c.k_m > 0, "(0, inf)")
+    _check("rotor_layout", c.rotor_layout, c.rotor_layout in ROTOR_LAYOUTS, str(ROTOR_LAYOUTS))
+    _check("aw_gain", c.aw_gain, 0 <= c.aw_gain <= 1, "[0, 1]")
+    _check("wn_d", c.wn_d, math.isfinite(c.wn_d) and c.wn_d >= 0, "[0, inf) (0: off)")
+    _check("rate_d", c.rate_d, c.rate_d > 0, "(0, inf]")
+    _check("t_ramp", c.t_ramp, math.isfinite(c.t_ramp) and c.t_ramp >= 0, "[0, inf) (0: off)")

@@ -1,0 +1,35 @@
+"""Controller profiles as SSP 1.0 parameter-value files (fmu_common/ssv.py), by name.
+
+- paper.ssv: every controller FMU parameter at its default, the paper's Sect. 5 gains (the
+  flight-profile mechanisms off);
+- flight.ssv: the flight profile for the physical vehicle paper_x (notes/PHYSICAL.md, issue 8);
+  only the values that differ from the defaults, each with its reason (docs/evidence/flight/).
+
+load(name) gives the FMU start values of a profile: {variable name: value}. Infinite limits are
+written as the modelDescription writes them, +-1e300 (the FMU reads those as inf).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fmu_common import ssv
+
+HERE = Path(__file__).resolve().parent
+
+
+def names() -> tuple[str, ...]:
+    """The profiles shipped here, sorted."""
+    return tuple(sorted(p.stem for p in HERE.glob("*.ssv")))
+
+
+def path(name: str) -> Path:
+    """The .ssv file of profile `name`; ValueError listing the valid names if there is none."""
+    valid = names()
+    if name not in valid:
+        raise ValueError(f"controller profile {name!r} is not one of {', '.join(valid)}")
+    return HERE / f"{name}.ssv"
+
+
+def load(name: str) -> dict:
+    """The FMU start values of profile `name` (variable name -> float, int, bool or str)."""
+    return ssv.read(path(name))

@@ -1,0 +1,63 @@
+"""Write paper.ssv (every controller FMU parameter at its default) and flight.ssv (FLIGHT below,
+with the reason of each value). Run: python -m controller_fmu.profiles.make_profiles"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from controller_fmu.adapter import PARAMETER_DOCS
+from controller_fmu.parameters import ControllerParameters
+from fmu_common import ssv
+from fmu_common.tables import parameter_vars
+
+HERE = Path(__file__).resolve().parent
+LOG = "docs/evidence/flight/DESIGN.md"
+
+
+def _vec(name: str, values, why: str) -> dict:
+    return {f"{name}_{i}": (float(v), why) for i, v in enumerate(values, start=1)}
+
+
+# The flight profile for paper_x: value and reason (numbers measured in docs/evidence/flight/DESIGN.md)
+FLIGHT: dict = {
+    "beta_form": ("linear", f"eq. (15)'s tanh form has the sign of -zeta2, so the bias estimate cannot act on u; {LOG}"),
+    "f_max": (8.55, "paper_x rotor limit, PX4 x500 motorConstant x maxRotVelocity^2 (notes/PHYSICAL.md)"),
+    "k_m": (0.016, "paper_x yaw moment constant, PX4 x500 momentConstant (notes/PHYSICAL.md)"),
+    "rotor_layout": ("x", "paper_x layout (notes/PHYSICAL.md)"),
+    "aw_gain": (1.0, f"full anti-windup through z2: the compensated error excludes what the rotors cannot give; {LOG}"),
+    "wn_d": (12.0, f"attitude reference filter well inside the 5 ms Nyquist band and above the position loop; {LOG}"),
+    "rate_d": (2.0, f"tilt-rate limit that the roll/pitch authority (about 2 rad/s^2 with the fault) can follow; {LOG}"),
+    "t_ramp": (8.0, f"yaw authority 0.13 rad/s^2 (faulted): a pi/4 yaw step needs about 5 s, so blend over 8 s; {LOG}"),
+    "Gamma_max": (1.0, f"bounded fuzzy gain: the fuzzy term stays a small share of the attitude law; {LOG}"),
+    "tilt_max": (0.5235987755982988, "30 deg: the x, y authority of notes/PHYSICAL.md is m g tan(30 deg)"),
+    **_vec("R", [0.04] * 6, f"filter (4) poles near sqrt(L1)/R = 71 rad/s, resolved by a 5 ms RK4 step; {LOG}"),
+    **_vec("p1", [4, 4, 1, 1.5, 1.5, 1.5], f"outer gains scaled to each channel's faulted authority (yaw 0.13 rad/s^2); {LOG}"),
+    **_vec("p2", [8, 8, 2, 4, 4, 4], f"inner gains, attitude about twice as fast as position; {LOG}"),
+    **_vec("q1", [0.5] * 6, f"fractional-power gains reduced: sig(.)^(3/5) has unbounded slope at 0, a 5 ms hold chatters; {LOG}"),
+    **_vec("q2", [0.5] * 6, f"as q1; {LOG}"),
+    **_vec("r1", [0.5] * 6, f"compensation fractional gains reduced with q; {LOG}"),
+    **_vec("r2", [0.5] * 6, f"as r1; {LOG}"),
+    **_vec("k1", [10, 10, 2, 10, 10, 10], f"bias-estimate gain: Lambda_hat acts on u through the linear form (integral action); {LOG}"),
+    **_vec("l1", [0.01] * 6, f"almost no leakage, so the bias estimate needs no standing error; {LOG}"),
+    **_vec("s2", [0.3, 0.3, 0.005, 0.5, 0.3, 0.3], f"absolute trigger thresholds scaled to each channel's authority; {LOG}"),
+    **_vec("s1", [0.7, 0.7, 0.012, 1.1, 0.7, 0.7], f"just above s2/(1 - mu) (eq. 15 requirement); {LOG}"),
+}
+
+
+def write_paper(path: Path = HERE / "paper.ssv") -> None:
+    values, sources = {}, {}
+    for v in parameter_vars(ControllerParameters(), PARAMETER_DOCS):
+        values[v.name] = v.start
+        sources[v.name] = "default of controller_fmu/parameters.py (the paper's Sect. 5 gains; open choices there)"
+    ssv.write(path, values, name="paper", sources=sources,
+              description="the paper profile: every controller parameter at its default")
+
+
+def write_flight(flight: dict = FLIGHT, path: Path = HERE / "flight.ssv") -> None:
+    ssv.write(path, {k: v for k, (v, _) in flight.items()}, name="flight",
+              sources={k: why for k, (_, why) in flight.items()},
+              description="the flight profile for the physical vehicle paper_x (issue 8); values not listed keep the paper profile's")
+
+
+if __name__ == "__main__":
+    write_paper()
+    write_flight()

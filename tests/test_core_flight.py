@@ -1,0 +1,151 @@
+"""Core properties of the flight-profile mechanisms of the controller (issue 8): each one OFF
+computes what the paper profile computes; each one ON does what its parameter says."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from controller_fmu import kernels as K
+from controller_fmu.core import Controller
+from controller_fmu.parameters import ControllerParameters
+from controller_fmu.reference import paper_reference
+from fmu_common.accel import python_function
+
+ETA0 = (0.0, 0.0, math.pi / 4, 1.0, 1.0, 0.0)
+_mixer = python_function(K.mixer_saturate)
+
+
+def _run(p: ControllerParameters, n: int = 400, h: float = 0.005, eta=ETA0, eta_dot=(0.0,) * 6):
+    """Open loop: the controller fed a fixed measurement and the Sect. 5 reference."""
+    c = Controller(p)
+    outs = []
+    for k in range(n):
+        t = k * h
+        ref, ref_dot = paper_reference(t)
+        out = c.evaluate(t, eta, eta_dot, ref, ref_dot)
+        outs.append((out, c.X.copy(), c.Gamma_hat.copy()))
+        c.commit(out)
+        c.advance(t, h, out)
+    return c, outs
+
+
+@pytest.mark.parametrize("off", [{"beta_form": "tanh"}, {"Gamma_max": math.inf}, {"f_max": 0.0},
+                                 {"aw_gain": 0.0}, {"wn_d": 0.0}, {"rate_d": math.inf}, {"t_ramp": 0.0},
+                                 {"k_m": 0.03, "rotor_layout": "plus"}])
+def test_mechanism_off_is_the_paper_profile(off):
+    """Each mechanism at its OFF value (and k_m, rotor_layout, which act only with f_max > 0)
+    gives outputs and states identical, bit for bit, to the defaults."""
+    a = _run(ControllerParameters(), n=200)[1]
+    b = _run(ControllerParameters(**off), n=200)[1]
+    for (oa, Xa, _), (ob, Xb, _) in zip(a, b):
+        assert np.array_equal(Xa, Xb)
+        for f in dataclasses.fields(oa):
+            assert np.array_equal(np.asarray(getattr(oa, f.name)), np.asarray(getattr(ob, f.name))), f.name
+
+
+def test_paper_profile_commands_are_u_a():
+    """With the mechanisms off the commands sent are tau_T and u_a (the paper's outputs)."""
+    out = _run(ControllerParameters(), n=50)[1][-1][0]
+    assert np.array_equal(out.u_cmd, np.r_[out.tau_T, out.u_a[:3]])
+    assert np.array_equal(out.u_sat, out.u_a)
+    assert np.array_equal(out.att_raw, out.eta_d[:2])
+
+
+@pytest.mark.parametrize("layout", ["x", "plus"])
+def test_mixer_saturation_gives_feasible_rotor_thrusts(layout):
+    """mixer_saturate returns commands whose rotor thrusts are all in [0, f_max]; commands that
+    already fit come back unchanged (to roundoff)."""
+    p = ControllerParameters(f_max=8.55, rotor_layout=layout)
+    P = K.pack_parameters(p)
+    a, km = p.a, p.k_m
+    rng = np.random.default_rng(1)
+
+    def rotors(T, tp, tt, ts):
+        c = 1.0 / (2 * a * a)
+        return [T / 4 + (a * tp * P[K._ROTY + j] - a * tt * P[K._ROTX + j]) * c + ts * P[K._SPIN + j] / (4 * km)
+                for j in range(4)]
+
+    for _ in range(500):
+        cmd = (rng.uniform(-10, 60), rng.uniform(-80, 80), rng.uniform(-80, 80), rng.uniform(-3, 3))
+        f = rotors(*_mixer(P, *cmd))
+        assert min(f) >= -1e-9 and max(f) <= 8.55 + 1e-9
+    fit = (24.5, 1.0, -0.5, 0.01)
+    assert np.allclose(_mixer(P, *fit), fit, rtol=0, atol=1e-12)
+
+
+def test_mixer_keeps_roll_pitch_direction():
+    """When roll/pitch must be scaled, tau_phi : tau_theta keeps its ratio."""
+    P = K.pack_parameters(ControllerParameters(f_max=8.55))
+    T, tp, tt, _ = _mixer(P, 24.5, 60.0, -20.0, 0.0)
+    assert abs(tp) < 60.0 and tp / tt == pytest.approx(-3.0, rel=1e-12)
+
+
+def test_command_filter_respects_rate_and_magnitude():
+    """With wn_d > 0 the attitude references follow phi_d, theta_d within the rate limit rate_d
+    and the magnitude tilt_max, whatever the conversion asks (here a large position error)."""
+    rate, tilt = 0.5, math.radians(20)
+    p = ControllerParameters(wn_d=12.0, rate_d=rate, tilt_max=tilt)
+    _, outs = _run(p, n=600, eta=(0.0, 0.0, 0.0, 0.0, 3.0, -3.0))
+    ref = np.array([o.eta_d[:2] for o, _, _ in outs])
+    rates = np.array([o.eta_d_dot[:2] for o, _, _ in outs])
+    raw = np.array([o.att_raw for o, _, _ in outs])
+    assert np.abs(raw).max() > 0.9 * tilt  # the conversion does ask for a large tilt
+    assert np.abs(rates).max() <= rate * (1 + 1e-6)
+    assert np.abs(np.diff(ref, axis=0)).max() <= rate * 0.005 * (1 + 1e-6)
+    assert np.abs(ref).max() <= tilt * (1 + 1e-6)
+
+
+def test_anti_windup_bounds_the_compensation_under_saturation():
+    """A measurement held far from the reference saturates the rotors; with aw_gain = 1 the
+    compensated error zeta2 stays bounded (z2 takes up what the rotors cannot give), and the
+    commands sent stay rotor-feasible, while u_a is what the law asks."""
+    base = dict(f_max=8.55, beta_form="linear", l1=(0.01,) * 6)
+    _, on = _run(ControllerParameters(aw_gain=1.0, **base), n=800, eta=(0.3, -0.3, 1.0, 0.0, 0.0, 0.0))
+    _, off = _run(ControllerParameters(aw_gain=0.0, **base), n=800, eta=(0.3, -0.3, 1.0, 0.0, 0.0, 0.0))
+    sat = [o for o, _, _ in on if np.abs(o.u_sat[:3] - o.u_a[:3]).max() > 1e-6]
+    assert len(sat) > 100  # the test does saturate
+    lam_on = max(abs(X[K._LAM]) for _, X, _ in on)
+    lam_off = max(abs(X[K._LAM]) for _, X, _ in off)
+    assert lam_on < lam_off  # the estimate winds up less
+    assert all(np.isfinite(o.u_a).all() for o, _, _ in on)
+
+
+def test_gamma_projection_bound():
+    """With Gamma_max the fuzzy estimate stays in [0, Gamma_max] (eq. 14 alone grows past it)."""
+    eta = (0.5, -0.5, 1.0, 1.0, 1.0, 0.0)
+    eta_dot = (1.0, -1.0, 0.5, 0.0, 0.0, 0.0)
+    _, free = _run(ControllerParameters(), n=300, eta=eta, eta_dot=eta_dot)
+    gmax = 0.5 * max(g.max() for _, _, g in free)
+    _, proj = _run(ControllerParameters(Gamma_max=gmax), n=300, eta=eta, eta_dot=eta_dot)
+    G = np.array([g for _, _, g in proj])
+    assert G.max() <= gmax and G.min() >= 0.0
+    assert G.max() == pytest.approx(gmax)  # it does reach the bound
+
+
+def test_shaped_start_is_continuous_and_joins_the_reference():
+    """With t_ramp > 0 the psi, z, x, y references start at the measured state with its rates,
+    change by O(h) per step (no jump), and equal the Sect. 5 reference from t_ramp on."""
+    h, T = 0.005, 2.0
+    eta_dot0 = (0.0, 0.0, 0.1, -0.2, 0.3, 0.0)
+    _, outs = _run(ControllerParameters(t_ramp=T), n=600, h=h, eta_dot=eta_dot0)
+    r = np.array([o.eta_d[2:] for o, _, _ in outs])
+    rd = np.array([o.eta_d_dot[2:] for o, _, _ in outs])
+    assert np.allclose(r[0], ETA0[2:], rtol=0, atol=1e-15)
+    assert np.allclose(rd[0], eta_dot0[2:], rtol=0, atol=1e-15)
+    assert np.abs(np.diff(r, axis=0)).max() < 2.0 * h  # bounded slope, no step
+    assert np.abs(np.diff(rd, axis=0)).max() < 1.0 * h * 10  # bounded second derivative
+    for k in (int(T / h), 500, 599):
+        ref, ref_dot = paper_reference(k * h)
+        assert np.allclose(r[k], ref, rtol=0, atol=1e-12) and np.allclose(rd[k], ref_dot, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name,value", [("beta_form", "sign"), ("Gamma_max", 0.0), ("f_max", -1.0),
+                                        ("k_m", 0.0), ("rotor_layout", "h"), ("aw_gain", 1.5),
+                                        ("wn_d", math.nan), ("rate_d", 0.0), ("t_ramp", -1.0)])
+def test_new_parameters_validated(name, value):
+    """Bad values are a ValueError naming the parameter, the value and the valid range."""
+    with pytest.raises(ValueError, match=rf"{name} = .* is outside the valid range"):
+        ControllerParameters(**{name: value})

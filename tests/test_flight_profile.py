@@ -1,0 +1,88 @@
+"""The controller profiles (controller_fmu/profiles/) and the foreign-plant test of issue 8: the
+controller FMU, through fmpy, with flight.ssv, flies a plant written independently of plant_fmu/
+(tests/foreign_plant.py: the rigid body of eq. (1) with paper_x's rotors, faults and
+disturbances, notes/PHYSICAL.md)."""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from controller_fmu import profiles
+from controller_fmu.adapter import EventTriggeredControllerAdapter, PARAMETER_DOCS
+from controller_fmu.parameters import ControllerParameters
+from fmu_common import ssv
+from fmu_common.tables import parameter_vars, replace_flat
+from orchestration.fmi.build import CONTROLLER, fmu_path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import foreign_plant as fp  # noqa: E402
+
+PARAMETERS = {v.name: v for v in EventTriggeredControllerAdapter.VARIABLES if v.causality == "parameter"}
+
+
+def test_profile_names_and_unknown_name():
+    assert profiles.names() == ("flight", "paper")
+    with pytest.raises(ValueError, match=r"'fast' is not one of flight, paper"):
+        profiles.load("fast")
+
+
+@pytest.mark.parametrize("name", ["paper", "flight"])
+def test_every_profile_value_is_a_controller_parameter(name):
+    """Every name in the .ssv is a parameter of the controller FMU, of its type; each has a source."""
+    values = profiles.load(name)
+    srcs = ssv.sources(profiles.path(name))
+    assert values
+    for k, v in values.items():
+        assert k in PARAMETERS, k
+        want = {"Real": float, "Integer": int, "Boolean": bool, "String": str}[PARAMETERS[k].type]
+        assert type(v) is want, k
+        assert srcs.get(k), k
+    replace_flat(ControllerParameters(), values)  # validates
+
+
+def test_paper_profile_is_the_defaults():
+    """paper.ssv holds every controller parameter at its default (the modelDescription's start)."""
+    want = {v.name: v.start for v in parameter_vars(ControllerParameters(), PARAMETER_DOCS)}
+    assert profiles.load("paper") == want
+
+
+def test_flight_profile_differs_from_paper_only_where_it_says():
+    flight = profiles.load("flight")
+    paper = profiles.load("paper")
+    assert set(flight) <= set(paper)
+    for k in ("beta_form", "f_max", "aw_gain", "wn_d", "t_ramp", "Gamma_max"):
+        assert flight[k] != paper[k], k
+
+
+# ----------------------------------------------------------------------------- foreign plant
+@pytest.fixture(scope="module")
+def controller_fmu(fmu_dir):
+    return str(fmu_path(CONTROLLER, fmu_dir))
+
+
+@pytest.mark.fmu
+def test_fmu_and_core_fly_the_foreign_plant_alike(controller_fmu):
+    """The FMU path (fmpy, FMU2Slave) and the in-process core give the same closed loop over the
+    first 3 s (same transmissions; the chaotic loop is short enough here to stay together)."""
+    start = profiles.load("flight")
+    m_fmu = fp.fly_fmu(controller_fmu, start, h=0.005, t_end=3.0)
+    m_core = fp.fly_core(replace_flat(ControllerParameters(), start), h=0.005, t_end=3.0)
+    assert m_fmu.diverged_at is None and m_core.diverged_at is None
+    assert m_fmu.transmissions == m_core.transmissions
+
+
+@pytest.mark.fmu
+@pytest.mark.xfail(strict=True, reason="measured (docs/evidence/flight/DESIGN.md): the flight profile, "
+                   "event-triggered at 5 ms, keeps the mixer saturated most of the time and loses "
+                   "height (z error > 1 m after 12 s); the requirement is not met yet")
+def test_flight_profile_flies_the_foreign_plant(controller_fmu):
+    """Requirement (issue 8, notes/PHYSICAL.md) on a 14 s run at h = 5 ms, event-triggered: no
+    divergence; over [12, 14] s |position error| < 0.05 m, |yaw error| < 0.05 rad,
+    |roll/pitch - reference| < 0.05 rad; mixer saturated < 5 % of the samples after 2 s."""
+    m = fp.fly_fmu(controller_fmu, profiles.load("flight"), h=0.005, t_end=14.0)
+    assert m.diverged_at is None, m.summary()
+    assert all(e < 0.05 for e in m.err_after_12.values()), m.summary()
+    assert m.sat_fraction < 0.05, m.summary()
