@@ -28,7 +28,7 @@ from .parameters import N_CHANNELS, N_ROTORS, PlantParameters
 
 _JIT = BACKEND == "numba"
 _py = {name: python_function(getattr(K, name))
-       for name in ("rho_at", "bias", "disturbance", "saturate", "channel_inputs", "derivative", "mix",
+       for name in ("rho_at", "bias", "disturbance", "saturate", "channel_inputs", "derivative", "derivative_rotors", "mix",
                     "rotor_thrusts", "rotor_wrench")}
 
 
@@ -49,6 +49,7 @@ class Plant:
         self.p = params
         self.g_i = params.g_i
         self.rotors = params.actuation == "rotors"
+        self._k_step, self._k_outputs = (K.step_rotors, K.outputs_rotors) if self.rotors else (K.step, K.outputs)
         P = K.pack_parameters(params)
         self._Pl = P
         if _JIT:
@@ -63,7 +64,7 @@ class Plant:
         self.x = list(params.eta0) + list(params.eta_dot0)
         self._u_f = self._new(N_CHANNELS)  # faulted channel inputs u_f last applied [N, N m]
         self._b = self._new(N_CHANNELS)  # bias values at the current time [N, N m]
-        self._r = self._new(K.N_R)  # rotor thrusts produced [N] and the mixer flag, at the current time
+        self._r = self._W[K.R_ROW]  # rotor thrusts produced [N] and the mixer flag, at the current time
         self.t = 0.0
 
     @staticmethod
@@ -110,13 +111,15 @@ class Plant:
 
     @property
     def r(self) -> list[float]:
-        return [float(v) for v in self._r]
+        """f_1..f_4 and mixer_saturated, as one list (the FMU state keeps it)."""
+        return [float(v) for v in self._r[:K.N_R]]
 
     @r.setter
     def r(self, value) -> None:
         if len(value) != K.N_R:
             raise ValueError(f"the rotor outputs have {len(value)} entries; they need {K.N_R}")
-        self._r = np.array(value, dtype=float) if _JIT else [float(v) for v in value]
+        for j, v in enumerate(value):
+            self._r[j] = float(v)
 
     @property
     def u_f(self) -> list[float]:
@@ -165,10 +168,12 @@ class Plant:
             raise ValueError(f"the state x has {len(x)} entries; it needs {n}")
         dx = [0.0] * n
         v = _inputs(T, torques, u_virtual)
-        rc = [0.0] * 8
         if self.rotors:
+            rc = [0.0] * 8
             _py["mix"](self._Pl, v, rc)
-        _py["derivative"](self._Pl, t, x, v, [0.0] * N_CHANNELS, dx, rc, [0.0] * K.N_INPUTS)
+            _py["derivative_rotors"](self._Pl, t, x, [0.0] * N_CHANNELS, dx, rc, [0.0] * K.N_INPUTS)
+        else:
+            _py["derivative"](self._Pl, t, x, v, [0.0] * N_CHANNELS, dx)
         return dx
 
     # --- rotors (actuation = "rotors") ---
@@ -198,12 +203,11 @@ class Plant:
         if len(v) != K.N_INPUTS:
             _inputs(tau_T, torques, u_virtual)  # raises, naming the lengths
         try:
-            K.step(self._P, self._x, t, h, v, self._u_f, self._b, self._W, self._r)
+            self._k_step(self._P, self._x, t, h, v, self._u_f, self._b, self._W)
         except TypeError:  # numba: not all floats (ints, a mix); the kernel takes floats
             if not _JIT:
                 raise
-            K.step(self._P, self._x, float(t), float(h), tuple(float(a) for a in v), self._u_f, self._b, self._W,
-                   self._r)
+            self._k_step(self._P, self._x, float(t), float(h), tuple(float(a) for a in v), self._u_f, self._b, self._W)
         self.t = t + h
         return self.x
 
@@ -212,8 +216,8 @@ class Plant:
         current state and inputs."""
         v = _inputs(tau_T, torques, u_virtual)
         try:
-            K.outputs(self._P, t, self._x, v, self._u_f, self._b, self._W, self._r)
+            self._k_outputs(self._P, t, self._x, v, self._u_f, self._b, self._W)
         except TypeError:  # as in step()
             if not _JIT:
                 raise
-            K.outputs(self._P, float(t), self._x, tuple(float(a) for a in v), self._u_f, self._b, self._W, self._r)
+            self._k_outputs(self._P, float(t), self._x, tuple(float(a) for a in v), self._u_f, self._b, self._W)

@@ -8,8 +8,9 @@ and compiled by numba when it is available (fmu_common.accel); otherwise it runs
 State x (12): eta = (phi, theta, psi, z, x, y), then eta_dot; with actuation = "rotors" (16) the
 four motor thrusts s_1..s_4 [N] follow. The inputs of a step are one tuple
 v = (tau_T, tau_phi, tau_theta, tau_psi, u_4, u_5, u_6) of N_INPUTS floats; P holds the
-parameters (pack_parameters; offsets below). r (N_R) receives the rotor outputs: the thrusts
-actually produced, f_1..f_4 [N], and 1.0 when the mixer had to reduce the commanded wrench.
+parameters (pack_parameters; offsets below). The last row of the work array W receives the rotor
+outputs r (N_R): the thrusts actually produced, f_1..f_4 [N], and 1.0 when the mixer had to
+reduce the commanded wrench (in a row of W, so the channel path's calls keep their arguments).
 
 Keep everything the kernels call in this file: the numba cache is keyed on its content.
 """
@@ -25,7 +26,8 @@ N_X = 12  # rigid-body states
 N_XR = N_X + N_ROTORS  # with the motor thrusts s_1..s_4 (actuation = "rotors")
 N_INPUTS = 7
 N_R = N_ROTORS + 1  # rotor outputs: f_1..f_4, mixer-saturated flag
-N_W = 9  # scratch rows (of N_XR) of step/outputs: q, u, k1..k4, xs, rotor scratch, rotor wrench
+N_W = 10  # rows (of N_XR) of W: scratch q, u, k1..k4, xs, rotor scratch, rotor wrench; rotor outputs r
+R_ROW = N_W - 1
 # per-channel vectors (6 entries each), then scalars
 _RHO, _TRHO, _BAMP, _BFREQ, _BPHASE, _BONSET, _DDIV, _DPHASE, _GI, _DAMP = (6 * k for k in range(10))
 (_MG, _F1A, _F1B, _F2A, _F2B, _F3, _TMIN, _TMAX, _QRP, _QPSI, _FORM, _NSUB) = range(60, 72)
@@ -206,19 +208,9 @@ def channel_inputs(P, x, q, u):
 
 
 @helper
-def derivative(P, t, x, q, u, dx, rc, w):
-    """dx/dt of eqs. (1)-(3) into dx, at time t, for the saturated inputs q (u: scratch). Rotors:
-    rc[0..3] holds the mixer's commands, rc[4..7] receives the thrusts, w (7) their wrench."""
-    if P[_ACT] == ROTORS:
-        rotor_thrusts(P, t, x, rc, rc)
-        rotor_wrench(P, rc, w)
-        channel_inputs(P, x, w, u)
-        tau = P[_TAUM]
-        for j in range(4):  # first-order motor lag; a stuck motor holds its thrust
-            lag = tau > 0.0 and t < P[_RSTUCK + j]
-            dx[N_X + j] = (rc[j] - x[N_X + j]) / tau if lag else 0.0
-    else:
-        channel_inputs(P, x, q, u)
+def derivative(P, t, x, q, u, dx):
+    """dx/dt of eqs. (1)-(3) into dx, at time t, for the saturated inputs q (u: scratch)."""
+    channel_inputs(P, x, q, u)
     phid, thd, psid = x[6], x[7], x[8]
     # eq. (2): attitude nonlinearity f_i (inertia coupling and rotor gyroscopic term)
     f1 = P[_F1A] * thd * psid + P[_F1B] * thd
@@ -232,72 +224,123 @@ def derivative(P, t, x, q, u, dx, rc, w):
 
 
 @helper
-def faulted_inputs(P, t, x, v, u_f, b, W, r):
-    """Faulted inputs u_f = rho*u + b and bias values b at time t, for state x and inputs v; with
-    rotors also the thrusts produced and the mixer flag into r."""
+def derivative_rotors(P, t, x, u, dx, rc, w):
+    """dx/dt (16 states) with rotors: rc[0..3] holds the mixer's commands, rc[4..7] receives the
+    thrusts produced, w (7) their wrench, which drives eq. (1) as the commands would."""
+    rotor_thrusts(P, t, x, rc, rc)
+    rotor_wrench(P, rc, w)
+    derivative(P, t, x, w, u, dx)
+    tau = P[_TAUM]
+    for j in range(4):  # first-order motor lag; a stuck motor holds its thrust
+        lag = tau > 0.0 and t < P[_RSTUCK + j]
+        dx[N_X + j] = (rc[j] - x[N_X + j]) / tau if lag else 0.0
+
+
+@helper
+def faulted_inputs(P, t, x, v, u_f, b, W):
+    """Faulted inputs u_f = rho*u + b and bias values b at time t, for state x and inputs v."""
     q, u = W[0], W[1]
     saturate(P, v, q)
-    if P[_ACT] == ROTORS:
-        rc, w = W[7], W[8]
-        r[4] = mix(P, q, rc)
-        rotor_thrusts(P, t, x, rc, rc)
-        rotor_wrench(P, rc, w)
-        for j in range(4):
-            r[j] = rc[4 + j]
-        channel_inputs(P, x, w, u)
-    else:
-        channel_inputs(P, x, q, u)
+    channel_inputs(P, x, q, u)
     for i in range(6):
         b[i] = bias(P, i, t)
         u_f[i] = rho_at(P, i, t) * u[i] + b[i]
 
 
-def _step(P, x, t, h, v, u_f, b, W, r):
-    """x from t to t + h in place (classical RK4, n_sub sub-steps, inputs v held), then u_f, b and
-    r at t + h. W: N_W scratch rows of N_XR; x: N_X or (rotors) N_XR states."""
-    q, u, k1, k2, k3, k4, xs, rc, w = W[0], W[1], W[2], W[3], W[4], W[5], W[6], W[7], W[8]
+@helper
+def faulted_inputs_rotors(P, t, x, v, u_f, b, W):
+    """faulted_inputs with rotors: u_f and b from the wrench of the thrusts produced, and those
+    thrusts and the mixer flag into W[R_ROW] (r, N_R entries)."""
+    q, u, rc, w, r = W[0], W[1], W[7], W[8], W[R_ROW]
     saturate(P, v, q)
-    nx = N_X
-    rotors = P[_ACT] == ROTORS
-    no_lag = P[_TAUM] == 0.0
-    if rotors:
-        nx = N_XR
-        mix(P, q, rc)  # once: the inputs are held over the step
+    r[4] = mix(P, q, rc)
+    rotor_thrusts(P, t, x, rc, rc)
+    rotor_wrench(P, rc, w)
+    for j in range(4):
+        r[j] = rc[4 + j]
+    channel_inputs(P, x, w, u)
+    for i in range(6):
+        b[i] = bias(P, i, t)
+        u_f[i] = rho_at(P, i, t) * u[i] + b[i]
+
+
+def _step(P, x, t, h, v, u_f, b, W):
+    """x from t to t + h in place (classical RK4, n_sub sub-steps, inputs v held), then u_f and b
+    at t + h. W: N_W scratch rows of N_XR (7 used here)."""
+    q, u, k1, k2, k3, k4, xs = W[0], W[1], W[2], W[3], W[4], W[5], W[6]
+    saturate(P, v, q)
     n = int(P[_NSUB])
     dt = h / n
     half = 0.5 * dt
     sixth = dt / 6.0
     for k in range(n):
         tk = t + k * dt
-        if rotors and no_lag:  # the motor state records the thrust it follows, until stuck
+        derivative(P, tk, x, q, u, k1)
+        for j in range(N_X):
+            xs[j] = x[j] + half * k1[j]
+        derivative(P, tk + half, xs, q, u, k2)
+        for j in range(N_X):
+            xs[j] = x[j] + half * k2[j]
+        derivative(P, tk + half, xs, q, u, k3)
+        for j in range(N_X):
+            xs[j] = x[j] + dt * k3[j]
+        derivative(P, tk + dt, xs, q, u, k4)
+        for j in range(N_X):
+            x[j] = x[j] + sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    faulted_inputs(P, t + h, x, v, u_f, b, W)
+
+
+def _step_rotors(P, x, t, h, v, u_f, b, W):
+    """_step with rotors (actuation = "rotors"): x has N_XR states; the mixer runs once (the
+    inputs are held); then u_f, b and the rotor outputs W[R_ROW] at t + h."""
+    q, u, k1, k2, k3, k4, xs, rc, w = W[0], W[1], W[2], W[3], W[4], W[5], W[6], W[7], W[8]
+    saturate(P, v, q)
+    mix(P, q, rc)
+    no_lag = P[_TAUM] == 0.0
+    n = int(P[_NSUB])
+    dt = h / n
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    for k in range(n):
+        tk = t + k * dt
+        if no_lag:  # the motor state records the thrust it follows, until stuck
             for j in range(4):
                 if tk < P[_RSTUCK + j]:
                     x[N_X + j] = rc[j]
-        derivative(P, tk, x, q, u, k1, rc, w)
-        for j in range(nx):
+        derivative_rotors(P, tk, x, u, k1, rc, w)
+        for j in range(N_XR):
             xs[j] = x[j] + half * k1[j]
-        derivative(P, tk + half, xs, q, u, k2, rc, w)
-        for j in range(nx):
+        derivative_rotors(P, tk + half, xs, u, k2, rc, w)
+        for j in range(N_XR):
             xs[j] = x[j] + half * k2[j]
-        derivative(P, tk + half, xs, q, u, k3, rc, w)
-        for j in range(nx):
+        derivative_rotors(P, tk + half, xs, u, k3, rc, w)
+        for j in range(N_XR):
             xs[j] = x[j] + dt * k3[j]
-        derivative(P, tk + dt, xs, q, u, k4, rc, w)
-        for j in range(nx):
+        derivative_rotors(P, tk + dt, xs, u, k4, rc, w)
+        for j in range(N_XR):
             x[j] = x[j] + sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    faulted_inputs(P, t + h, x, v, u_f, b, W, r)
+    faulted_inputs_rotors(P, t + h, x, v, u_f, b, W)
 
 
-def _outputs(P, t, x, v, u_f, b, W, r):
-    faulted_inputs(P, t, x, v, u_f, b, W, r)
+def _outputs(P, t, x, v, u_f, b, W):
+    faulted_inputs(P, t, x, v, u_f, b, W)
 
 
-# Entry points, called from Python (compiled at import under numba).
+def _outputs_rotors(P, t, x, v, u_f, b, W):
+    faulted_inputs_rotors(P, t, x, v, u_f, b, W)
+
+
+# Entry points, called from Python (compiled at import under numba). The rotor actuation has its
+# own, so the channel path runs the code it ran before issue 8.
 _t = types()
 if _t is None:
-    step, outputs = _step, _outputs
+    step, outputs, step_rotors, outputs_rotors = _step, _outputs, _step_rotors, _outputs_rotors
 else:
     _vec = _t.float64[::1]
     _inputs = _t.UniTuple(_t.float64, N_INPUTS)
-    step = entry(_t.void(_vec, _vec, _t.float64, _t.float64, _inputs, _vec, _vec, _t.float64[:, ::1], _vec))(_step)
-    outputs = entry(_t.void(_vec, _t.float64, _vec, _inputs, _vec, _vec, _t.float64[:, ::1], _vec))(_outputs)
+    _step_sig = _t.void(_vec, _vec, _t.float64, _t.float64, _inputs, _vec, _vec, _t.float64[:, ::1])
+    _outputs_sig = _t.void(_vec, _t.float64, _vec, _inputs, _vec, _vec, _t.float64[:, ::1])
+    step = entry(_step_sig)(_step)
+    outputs = entry(_outputs_sig)(_outputs)
+    step_rotors = entry(_step_sig)(_step_rotors)
+    outputs_rotors = entry(_outputs_sig)(_outputs_rotors)
