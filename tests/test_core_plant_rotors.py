@@ -293,6 +293,16 @@ def test_torque_limits_in_their_units():
     assert plant.saturate(19.6, (5.0, -4.0, 2.0))[1] == [0.2, -0.2, 0.2]
 
 
+def test_torque_max_is_a_deprecated_alias(caplog):
+    """A finite torque_max logs a deprecation warning naming the replacements; the default not."""
+    with caplog.at_level("WARNING", logger="plant_fmu.parameters"):
+        PlantParameters()
+        assert not caplog.records
+        PlantParameters(torque_max=2.0)
+    assert len(caplog.records) == 1
+    assert "torque_max is deprecated" in caplog.text and "tau_rp_max [N] and tau_psi_max [N m]" in caplog.text
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(actuation="rotors", form="channel"), r"form = 'channel' cannot be combined with actuation = 'rotors'"),
     (dict(actuation="motors"), r"actuation = 'motors' is outside the valid range \('channel', 'rotors'\)"),

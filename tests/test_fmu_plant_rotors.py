@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
 
-from orchestration.fmi.build import PLANT, fmu_path
-from orchestration.fmi.fmuinstance import FmuInstance
 from fmu_common.tables import replace_flat
+from orchestration.fmi.build import PLANT, fmu_path
+from orchestration.fmi.fmuinstance import FmuError, FmuInstance
 from plant_fmu import vehicles
 from plant_fmu.dynamics import Plant
 from plant_fmu.parameters import PlantParameters
@@ -107,3 +107,22 @@ def test_fmu_state_round_trips_the_motor_states(fmu_dir):
     finally:
         a.close()
         fresh.close()
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"actuation": "rotors", "form": "channel"}, r"form = 'channel' cannot be combined with actuation = 'rotors'"),
+    ({"actuation": "rotors", "rho_r_2": 1.5}, r"plant parameter rho_r_2 = 1\.5 is outside the valid range \[0, 1\]"),
+    ({"layout": "hexa"}, r"plant parameter layout = 'hexa' is outside the valid range \('x', 'plus'\)"),
+])
+def test_bad_rotor_parameters_refused_at_initialization(fmu_dir, params, match):
+    """fmi2ExitInitializationMode refuses, naming the parameter, its value and the valid range."""
+    inst = FmuInstance(fmu_path(PLANT, fmu_dir), "rotors_bad")
+    try:
+        inst.instantiate()
+        inst.setup(0.0, 1.0)
+        inst.enter_init()
+        inst.set_parameters(params)
+        with pytest.raises(FmuError, match=match):
+            inst.exit_init()
+    finally:
+        inst.close()
