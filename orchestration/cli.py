@@ -59,24 +59,43 @@ def cmd_build(args) -> int:
     return 0
 
 
-def _scenario_from(args) -> Scenario:
+def _scenarios_from(args) -> list[tuple[Scenario, Path]]:
+    """(scenario, output folder) per profile asked for: the paper's in --output itself, the
+    flight's in --output/flight."""
+    from .study.profiles import PROFILES, scenario
+
     plant, controller = parse_overrides(args.set)
     if args.plant_form:
         plant.setdefault("form", args.plant_form)
     if args.scheme:
         controller.setdefault("scheme", args.scheme)
-    return Scenario(t_stop=args.stop_time, h=args.step, plant=plant, controller=controller,
-                    coupling=args.coupling)
+    names = PROFILES if args.profile == "both" else (args.profile,)
+    out = Path(args.output)
+    return [(scenario(name, t_stop=args.stop_time, h=args.step, plant=plant, controller=controller,
+                      coupling=args.coupling), out if name == "paper" else out / name) for name in names]
 
 
 def cmd_simulate(args) -> int:
+    """Each profile asked for (default: both), event- and time-triggered, with a table each."""
+    tables, code = [], 0
+    build(args.fmu_dir)
+    for sc, out_dir in _scenarios_from(args):
+        rc, table = _simulate(args, sc, out_dir)
+        if rc == EXIT_INTERRUPTED:
+            return rc
+        code = code or rc
+        if table:
+            tables.append(table)
+    print("\n\n".join(tables))
+    return code
+
+
+def _simulate(args, base: Scenario, out_dir: Path) -> tuple[int, str]:
+    """One profile: its runs, CSVs, summary.json and figures in out_dir; (exit code, table)."""
     from .study.plots import save_all
     from .study.results import summary, write_csv, write_text_atomic
 
-    out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
-    base = _scenario_from(args)
-    build(args.fmu_dir)
     modes = ("event", "time") if args.trigger == "both" else (args.trigger,)
     results, failed = {}, {}
     for mode in modes:
@@ -86,29 +105,33 @@ def cmd_simulate(args) -> int:
         for stale in (out_dir / name, partial):  # a folder never mixes the files of two runs
             stale.unlink(missing_ok=True)
         t0 = time.perf_counter()
+        label = f"{base.profile} profile, {mode}-triggered"  # progress: "..., event-triggered: 10% ..."
         try:
             res = run_closed_loop(sc, fmu_dir=args.fmu_dir, build_missing=False,
-                                  progress=Progress(f"{mode}-triggered", quiet=args.quiet))
+                                  progress=Progress(label, quiet=args.quiet))
         except Interrupted as e:  # Ctrl-C: keep what was recorded, run nothing more
             write_csv(e.result, partial)
-            log.error("%s-triggered run %s; the rows recorded are in %s", mode, e, partial)
-            return EXIT_INTERRUPTED
+            log.error("%s-triggered run %s; the rows recorded are in %s (%s profile)", mode, e, partial,
+                      base.profile)
+            return EXIT_INTERRUPTED, ""
         except SimulationError as e:  # this mode failed; the other one still runs
             write_csv(e.result, partial)
             log.error("%s-triggered run stopped at t = %g s: %s; the %d rows recorded before the failure "
-                      "are in %s", mode, e.time, e, len(e.result), partial)
+                      "are in %s (%s profile)", mode, e.time, e, len(e.result), partial, base.profile)
             failed[mode] = str(e)
             continue
         wall = time.perf_counter() - t0
         write_csv(res, out_dir / name)
         results[mode] = (res, wall, name)
     if not results:
-        log.error("no run finished: %s", ", ".join(f"{m}-triggered failed" for m in failed))
-        return EXIT_FAILED
+        log.error("no run finished: %s (%s profile)", ", ".join(f"{m}-triggered failed" for m in failed),
+                  base.profile)
+        return EXIT_FAILED, ""
 
     t_settle = settle_window(base.t_stop)
-    report = {"scenario": {"t_stop": base.t_stop, "h": base.h, "plant": base.plant_parameters(),
-                           "controller": base.controller, "coupling": base.coupling, "t_settle": t_settle},
+    report = {"scenario": {"profile": base.profile, "t_stop": base.t_stop, "h": base.h,
+                           "plant": base.plant_parameters(), "controller": base.controller,
+                           "coupling": base.coupling, "t_settle": t_settle},
               "paper_table2": {"event": list(PAPER_TABLE2_ETC), "time": PAPER_TABLE2_TTC}}
     for mode, (res, wall, name) in results.items():
         # the last row is the sample at t_stop, whose control is never applied: counts and
@@ -124,23 +147,25 @@ def cmd_simulate(args) -> int:
     figures = [] if args.no_plots else save_all(
         first[:-1], out_dir, t_settle=t_settle,
         time_triggered_count=int(len(tt[0]) - 1) if tt else None)
-    print(_table(results, base))
-    print(f"wrote {out_dir / 'summary.json'}, " + ", ".join(str(out_dir / r[2]) for r in results.values())
-          + (f" and {len(figures)} figures" if figures else ""))
+    table = _table(results, base) + "\n" + (
+        f"wrote {out_dir / 'summary.json'}, " + ", ".join(str(out_dir / r[2]) for r in results.values())
+        + (f" and {len(figures)} figures" if figures else ""))
     if failed:
-        log.error("the %s run failed (above); the table shows the %s run only",
+        log.error("the %s run failed (above); the table shows the %s run only (%s profile)",
                   " and ".join(f"{m}-triggered" for m in failed),
-                  " and ".join(f"{m}-triggered" for m in results))
-        return EXIT_FAILED
-    return 0
+                  " and ".join(f"{m}-triggered" for m in results), base.profile)
+        return EXIT_FAILED, table
+    return 0, table
 
 
 def _table(results, sc: Scenario) -> str:
     """Transmissions per channel (ours and Table 2) and tracking error after convergence."""
-    from .study.results import channel_metrics
+    from .study.results import channel_metrics, saturated_fraction
+
+    from .study.profiles import profile
 
     t_settle = settle_window(sc.t_stop)
-    lines = [f"paper scenario: {sc.t_stop:g} s at h = {sc.h * 1e3:g} ms "
+    lines = [f"{profile(sc.profile).title}: {sc.t_stop:g} s at h = {sc.h * 1e3:g} ms "
              f"(paper: 20 s at 5 ms); errors over t >= {t_settle:g} s"]
     head = f"{'':28s}" + "".join(f"{c:>9s}" for c in CHANNELS)
     lines.append(head)
@@ -152,6 +177,10 @@ def _table(results, sc: Scenario) -> str:
     for mode, met in metrics.items():
         lines.append(f"{'max |error|, ' + mode + '-trig.':28s}" + "".join(f"{met[c]['max_abs_after']:9.4f}" for c in CHANNELS))
     lines.append("(errors in rad for phi, theta, psi and m for z, x, y)")
+    sat = {m: saturated_fraction(r[0][:-1]) for m, r in results.items()}
+    if any(v is not None for v in sat.values()):
+        lines.append("mixer saturated after 2 s: " + ", ".join(
+            f"{m}-triggered {100 * v:.1f} %" for m, v in sat.items() if v is not None))
     return "\n".join(lines)
 
 
@@ -203,18 +232,22 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_spread(args) -> int:
-    """The scenario's closed-loop figures as a median and [min, max] over perturbed runs."""
+    """The scenario's closed-loop figures as a median and [min, max] over perturbed runs, for
+    each profile asked for (the paper's in --output, the flight's in --output/flight)."""
     from .study.spread import markdown, spread, write
 
-    base = _scenario_from(args)
     build(args.fmu_dir)
     triggers = ("event", "time") if args.trigger == "both" else (args.trigger,)
-    out = spread(base, fmu_dir=args.fmu_dir, runs=args.runs, eps=args.eps, seed=args.seed,
-                 triggers=triggers, workers=args.workers)
-    js, md = write(out, args.output)
-    print(markdown(out))
-    print(f"wrote {js}, {md}")
-    return 0 if all(not m["stopped"] for m in out["modes"].values()) else EXIT_FAILED
+    code = 0
+    for base, out_dir in _scenarios_from(args):
+        out = spread(base, fmu_dir=args.fmu_dir, runs=args.runs, eps=args.eps, seed=args.seed,
+                     triggers=triggers, workers=args.workers)
+        js, md = write(out, out_dir)
+        print(markdown(out))
+        print(f"wrote {js}, {md}\n")
+        if any(m["stopped"] for m in out["modes"].values()):
+            code = EXIT_FAILED
+    return code
 
 
 def cmd_campaign(args) -> int:
@@ -329,9 +362,14 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--force", action="store_true", help="rebuild even when up to date")
     b.set_defaults(func=cmd_build)
 
-    s = sub.add_parser("simulate", help="run the paper's scenario (Sect. 5) through the FMUs")
+    s = sub.add_parser("simulate", help="run the paper's scenario (Sect. 5) through the FMUs: the paper's "
+                                        "profile and the flight profile on the physical vehicle")
+    s.add_argument("--profile", choices=("both", "paper", "flight"), default="both",
+                   help="paper: the reproduction (channel plant, h = 1 ms); flight: the physical vehicle "
+                        "(rotor plant, flight.ssv, h = 5 ms); default: both, side by side")
     s.add_argument("--stop-time", type=positive_float, default=STOP_TIME, help="s (default: %(default)s)")
-    s.add_argument("--step", type=positive_float, default=STEP, help="communication step, s (default: %(default)s)")
+    s.add_argument("--step", type=positive_float, default=None,
+                   help="communication step, s (default: the profile's, 0.001 paper, 0.005 flight)")
     s.add_argument("--trigger", choices=("both", "event", "time"), default="both",
                    help="transmission mode(s) to run (default: both, for Table 2)")
     s.add_argument("--scheme", choices=("FTCFB", "CFB", "DSC"), help="controller variant (default FTCFB)")
@@ -352,7 +390,7 @@ def make_parser() -> argparse.ArgumentParser:
                    help="each eta0_i moves by eps * U[-1, 1], rad or m (default: %(default)s)")
     d.add_argument("--seed", type=int, default=0, help="seed of the perturbations (default: %(default)s)")
     d.add_argument("--workers", type=positive_int, default=2, help="worker processes (default: %(default)s)")
-    for a in ("--stop-time", "--step", "--trigger", "--scheme", "--plant-form", "--coupling", "--set"):
+    for a in ("--profile", "--stop-time", "--step", "--trigger", "--scheme", "--plant-form", "--coupling", "--set"):
         d._add_action(next(x for x in s._actions if a in x.option_strings))
     d.add_argument("--output", "-o", type=folder, default="spread", help="output folder (default: %(default)s)")
     d.set_defaults(func=cmd_spread)

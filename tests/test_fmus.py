@@ -136,7 +136,7 @@ def test_cli_reports_bad_override_and_divergence(fmu_dir, tmp_path, capsys):
     assert main(["--fmu-dir", str(fmu_dir), "simulate", "--stop-time", "0.1", "-o", str(tmp_path),
                  "--set", "controller.mu_1=2", "--quiet"]) == 2
     assert "mu_1 = 2" in capsys.readouterr().err
-    assert main(["--fmu-dir", str(fmu_dir), "simulate", "--step", "0.005", "--trigger", "event",
-                 "-o", str(tmp_path), "--quiet", "--no-plots"]) == 1
+    assert main(["--fmu-dir", str(fmu_dir), "simulate", "--profile", "paper", "--step", "0.005",
+                 "--trigger", "event", "-o", str(tmp_path), "--quiet", "--no-plots"]) == 1
     err = capsys.readouterr().err
     assert "stopped at t =" in err and (tmp_path / "result_partial.csv").exists()

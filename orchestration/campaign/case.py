@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 BANDS = {"psi": 0.05, "z": 0.1, "x": 0.1, "y": 0.1}  # rad, m: the aims of the paper scenario
+# rad, m: issue 8's targets for the flight profile (roll and pitch against their references too)
+FLIGHT_BANDS = {c: 0.05 for c in ("phi", "theta", "psi", "z", "x", "y")}
 CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
 # the modules whose code decides a result row (besides the FMUs, versioned by their own hash)
 RESULT_MODULES = ("orchestration.campaign.case", "orchestration.study.scenario", "orchestration.study.results",
@@ -68,7 +70,7 @@ def _materialise(blobs: dict[str, bytes], token: str) -> str:
 
 
 def run_case(case: dict, *, t_stop: float, h: float, t_settle: float, metrics: tuple,
-             fmu_blobs: dict[str, bytes], token: str = "default") -> dict[str, Any]:
+             fmu_blobs: dict[str, bytes], token: str = "default", profile: str = "paper") -> dict[str, Any]:
     """Run one case through the FMUs (in a worker) and return its result row."""
     from ..fmi.fmuinstance import FmuError
     from ..fmi.master import SimulationError
@@ -79,7 +81,9 @@ def run_case(case: dict, *, t_stop: float, h: float, t_settle: float, metrics: t
     row: dict[str, Any] = {"case_id": case["id"], **case["axes"], "outcome": None, "t_end": None,
                            "channel": None, "message": None, "worker_pid": os.getpid(),
                            "code_version": code_version()}
-    sc = Scenario(t_stop=t_stop, h=h, plant=case["plant"], controller=case["controller"])
+    # the case's parameters already hold the profile's start values (spec.parse_spec)
+    sc = Scenario(t_stop=t_stop, h=h, plant=case["plant"], controller=case["controller"], profile=profile)
+    bands = BANDS if profile == "paper" else FLIGHT_BANDS
     t0 = time.perf_counter()
     res = None
     try:
@@ -100,7 +104,7 @@ def run_case(case: dict, *, t_stop: float, h: float, t_settle: float, metrics: t
             for ch in CHANNELS:
                 row[f"{key}_{ch}"] = met[ch].get(key)
         if row["outcome"] == "completed":
-            errs = [met[ch]["max_abs_after"] for ch in BANDS]
-            ok = all(e is not None and e <= BANDS[ch] for e, ch in zip(errs, BANDS))
+            errs = [met[ch]["max_abs_after"] for ch in bands]
+            ok = all(e is not None and e <= bands[ch] for e, ch in zip(errs, bands))
             row["outcome"] = "converged" if ok else "bounded"
     return row

@@ -253,7 +253,7 @@ def _run(spec, todo, ledger, *, blobs, key, fmu_version, total, already, schedul
                         return
                     fut = client.submit(runner, _payload(case), t_stop=spec.t_stop, h=spec.h,
                                         t_settle=spec.t_settle, metrics=spec.metrics, fmu_blobs=blobs, token=token,
-                                        key=f"case-{spec.name}-{case.id}-{token}", pure=False)
+                                        profile=spec.profile, key=f"case-{spec.name}-{case.id}-{token}", pure=False)
                     inflight[fut] = case
 
             top_up()

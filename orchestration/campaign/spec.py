@@ -8,6 +8,7 @@
     samples = 20           # random mode: number of cases
     seed = 1               # random mode
     t_settle = 12.0        # s, start of the "after convergence" window, in [0, t_stop) (default: min(12, t_stop/2))
+    profile = "paper"      # or "flight": the start values of orchestration/study/profiles.py under [base]
     metrics = ["max_abs_after", "iae", "transmissions"]   # per-channel keys of results.channel_metrics
 
     [base]                 # fixed overrides for every case, FMU parameter names
@@ -52,7 +53,7 @@ COMPONENTS = ("plant", "controller")
 # checks that the two agree)
 METRICS = ("max_abs_after", "rms_after", "iae", "ise", "transmissions", "min_inter_event",
            "mean_inter_event", "n_tx_final")
-_CAMPAIGN_KEYS = {"name", "t_stop", "h", "mode", "samples", "seed", "t_settle", "metrics"}
+_CAMPAIGN_KEYS = {"name", "t_stop", "h", "mode", "samples", "seed", "t_settle", "metrics", "profile"}
 _AXIS_KEYS = {"name", "targets", "values", "low", "high", "scale"}
 _NO_LIMIT = 1e300  # the modelDescription's stand-in for an infinite limit (fmu_common.tables)
 
@@ -96,6 +97,7 @@ class CampaignSpec:
     base_plant: dict = field(default_factory=dict)
     base_controller: dict = field(default_factory=dict)
     source: str = ""
+    profile: str = "paper"
 
     def __post_init__(self):
         if not 0 <= self.t_settle < self.t_stop:
@@ -121,8 +123,9 @@ class CampaignSpec:
             for target in ax.targets:
                 for comp, name in _expand(target):
                     value = axes[ax.name]
-                    if ax.scale:
-                        value = value * _default(comp, name)
+                    if ax.scale:  # a factor of the profile's value, else of the core's default
+                        base = self.base_plant if comp == "plant" else self.base_controller
+                        value = value * (base[name] if name in base else _default(comp, name))
                     (plant if comp == "plant" else controller)[name] = value
         key = json.dumps({"axes": axes, "t_stop": self.t_stop, "h": self.h,
                           "plant": plant, "controller": controller}, sort_keys=True, default=str)
@@ -130,7 +133,8 @@ class CampaignSpec:
 
     def settings(self) -> dict[str, Any]:
         """The campaign settings, besides a case's parameters, that change its result row."""
-        return {"t_stop": self.t_stop, "h": self.h, "t_settle": self.t_settle, "metrics": list(self.metrics)}
+        return {"t_stop": self.t_stop, "h": self.h, "t_settle": self.t_settle, "metrics": list(self.metrics),
+                "profile": self.profile}
 
 
 def _expand(target: str) -> list[tuple[str, str]]:
@@ -219,6 +223,11 @@ def parse_spec(text: str, *, source: str = "") -> CampaignSpec:
     if mode == "random" and samples < 1:
         raise ck.error(f"[campaign] samples = {samples!r} is outside the valid range (integers >= 1) in random mode")
     seed = ck.need(camp, "seed", (int,), "an integer", "[campaign]") if "seed" in camp else 0
+    from ..study.profiles import PROFILES, scenario
+
+    prof = camp.get("profile", "paper")
+    if prof not in PROFILES:
+        raise ck.error(f"[campaign] profile = {prof!r} is not one of {PROFILES}")
     metrics = camp.get("metrics", list(CampaignSpec.metrics))
     if not isinstance(metrics, list) or not metrics or any(m not in METRICS for m in metrics):
         raise ck.error(f"[campaign] metrics = {metrics!r}: each must be one of {METRICS}")
@@ -275,10 +284,10 @@ def parse_spec(text: str, *, source: str = "") -> CampaignSpec:
     for comp in COMPONENTS:
         if not isinstance(base.get(comp, {}), dict):
             raise ck.error(f"[base] {comp} = {base[comp]!r} must be a table of NAME = value")
+    sc = scenario(prof, t_stop=t_stop, h=h, plant=base.get("plant", {}), controller=base.get("controller", {}))
     return CampaignSpec(name=name, t_stop=t_stop, h=h, axes=tuple(axes), mode=mode, samples=samples,
                         seed=seed, t_settle=t_settle, metrics=tuple(metrics),
-                        base_plant=dict(base.get("plant", {})), base_controller=dict(base.get("controller", {})),
-                        source=source)
+                        base_plant=sc.plant, base_controller=sc.controller, source=source, profile=prof)
 
 
 def load_spec(path: str | Path) -> CampaignSpec:

@@ -40,7 +40,7 @@ PathLike = Union[str, Path]
 
 # Bump when the post-processing or the shim changes: it is part of the source
 # hash, so existing FMUs then count as stale.
-BUILD_FORMAT = "fmubuild-3"
+BUILD_FORMAT = "fmubuild-4"
 GENERATION_TOOL = f"PythonFMU {pythonfmu.__version__} + quadfmu orchestration/fmi/fmubuild.py ({BUILD_FORMAT})"
 HASH_ARCNAME = "resources/source_hash.txt"
 
@@ -165,6 +165,42 @@ if locals() is globals():  # imported: by fmi2Instantiate (step 2) or by FmuBuil
                 break
         _sys.path_importer_cache.pop(_HERE, None)
 
+    def _guard_exit():
+        '''pythonfmu 0.7 keeps its PyState in a static shared_ptr that two destructors release: a C++
+        static destructor and the library's __attribute__((destructor)) (PySlaveInstance.cpp,
+        finalizePythonInterpreter). At dlclose they run in a safe order. But when the process exits
+        with the library still loaded (an instance never freed), exit() runs the static destructor
+        first and the other one then writes into the freed block (valgrind: "invalid read of size 4
+        in finalizePythonInterpreter, 8 bytes inside a block of size 128 free'd by
+        __run_exit_handlers"): a corrupted heap and, at times, SIGABRT at exit. Releasing the PyState
+        while Python shuts down leaves both destructors nothing to do. Only in a Python host on
+        Linux: where pythonfmu started the interpreter itself, its PyState thread runs Py_Finalize
+        (and with it this) from inside dlclose, and a dlopen there would deadlock.'''
+        if not _sys.platform.startswith("linux") or not getattr(_sys, "orig_argv", None):
+            return
+        binary = _os.path.join(_os.path.dirname(_HERE), "binaries", "linux64", _MODEL + ".so")
+        registry = _sys.modules[_REGISTRY]
+        paths = getattr(registry, "exit_guard_paths", None)
+        if paths is None:
+            import atexit
+            paths = registry.exit_guard_paths = set()
+            # compiled into the registry, not this module: a function of this module would keep
+            # its namespace alive (see step 3)
+            exec(_EXIT_GUARD, registry.__dict__)
+            atexit.register(registry.release_py_states, paths)
+        paths.add(_os.path.realpath(binary))
+
+    _EXIT_GUARD = '''
+def release_py_states(paths):
+    import ctypes, os
+    for path in sorted(paths):
+        try:
+            lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_NOW)
+        except OSError:
+            continue  # unloaded already: its destructors ran in the safe order
+        lib.finalizePythonInterpreter()
+'''
+
     _entry = _entries().get(_KEY)
     if _entry is None:
         _Adapter, _private = _private_import()
@@ -177,6 +213,8 @@ if locals() is globals():  # imported: by fmi2Instantiate (step 2) or by FmuBuil
     else:
         {model_name} = _entry[0]
     del _entry
+    if _GIVE_BACK_GLOBALS_REF:  # the pythonfmu 0.7 binary
+        _guard_exit()
 else:  # step 3: pythonfmu's findClass; globals() is this module's dict
     _after_find_class(globals())
     {model_name} = globals()[_MODEL]

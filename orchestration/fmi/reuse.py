@@ -96,7 +96,9 @@ def measure(fmu_path, kind: str, runs: int, *, warmup: Optional[int] = None,
         raise FileNotFoundError(f"fmu_path {str(path)!r}: no such FMU file")
     from fmpy import read_model_description
     mid = read_model_description(str(path)).coSimulation.modelIdentifier
-    cmd = [sys.executable, "-m", __name__, "--worker", kind, str(path.resolve()), str(runs), str(warmup)]
+    # -X faulthandler: a child killed by a signal prints where (logged below)
+    cmd = [sys.executable, "-X", "faulthandler", "-m", __name__, "--worker", kind, str(path.resolve()),
+           str(runs), str(warmup)]
     try:
         # the child imports this module from where the parent did, installed or not
         root = str(Path(__file__).resolve().parents[2])
@@ -110,6 +112,8 @@ def measure(fmu_path, kind: str, runs: int, *, warmup: Optional[int] = None,
                    if line.startswith(_RESULT_TAG)), None)
     if proc.returncode < 0:
         outcome = f"signal {signal.Signals(-proc.returncode).name}"
+        log.warning("%s %s: the measuring process died by %s; its stderr ends with:\n%s", path.name, kind,
+                    outcome, "\n".join(proc.stderr.strip().splitlines()[-40:]) or "(nothing)")
     elif report is None or proc.returncode != 0:
         tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
         outcome = f"error: exit {proc.returncode}: {tail}"

@@ -23,6 +23,10 @@ CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
 # Paper's Table 2: transmissions per channel of the event-triggered controller.
 PAPER_TABLE2 = (712, 1636, 367, 271, 246, 260)
 
+# The rotor plant's 0/1 output: the mixer clipped a rotor thrust during the step (plant_fmu).
+SATURATION = "plant.mixer_saturated"
+SATURATION_FROM = 2.0  # s, issue 8's target: saturated less than 5 % of the time after 2 s
+
 # 17 significant digits round-trip every float64 exactly (repr-equivalent).
 _FLOAT_FMT = "%.17g"
 
@@ -167,6 +171,16 @@ def channel_metrics(result: np.ndarray, *, t_settle: float = 12.0) -> dict[str, 
     return out
 
 
+def saturated_fraction(result: np.ndarray, *, t_from: float = SATURATION_FROM) -> float | None:
+    """Fraction of the samples with t >= t_from at which the mixer clipped (None when the
+    result has no SATURATION column: the channel plant has no mixer)."""
+    if SATURATION not in (result.dtype.names or ()):
+        return None
+    t = np.asarray(result["time"], dtype=float)
+    sat = np.asarray(result[SATURATION], dtype=float)[t >= t_from]
+    return float(np.mean(sat > 0.5)) if sat.size else None
+
+
 # --------------------------------------------------------------------------- summary
 
 def _jsonable(x: Any) -> Any:
@@ -202,6 +216,7 @@ def summary(result: np.ndarray, *, t_settle: float = 12.0,
         "step": float(np.median(steps)) if steps.size else None,
         "t_settle": float(t_settle),
         "channels": channel_metrics(result, t_settle=t_settle),
+        "mixer_saturated_after_2s": saturated_fraction(result),
         "extra": dict(extra) if extra else {},
     })
 

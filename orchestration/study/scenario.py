@@ -70,6 +70,7 @@ class Scenario:
     plant: dict = field(default_factory=dict)
     controller: dict = field(default_factory=dict)
     coupling: str = "gauss-seidel"
+    profile: str = "paper"  # orchestration/study/profiles.py: what the start values above came from
 
     def plant_parameters(self) -> dict:
         return {"form": PLANT_FORM, **self.plant}

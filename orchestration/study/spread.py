@@ -24,7 +24,8 @@ import numpy as np
 from plant_fmu.parameters import PlantParameters
 
 from ..fmi.master import SimulationError
-from .results import CHANNELS, PAPER_TABLE2, channel_metrics, write_text_atomic
+from .results import (CHANNELS, PAPER_TABLE2, SATURATION, channel_metrics, saturated_fraction,
+                      write_text_atomic)
 from .scenario import Scenario, run_closed_loop, settle_window
 
 log = logging.getLogger(__name__)
@@ -48,12 +49,14 @@ def run_one(base: Scenario, offset: Sequence[float], fmu_dir: str, t_settle: flo
     for i in range(6):
         plant[f"eta0_{i + 1}"] = plant.get(f"eta0_{i + 1}", eta0[i]) + float(offset[i])
     sc = replace(base, plant=plant)
+    record = RECORD + ([SATURATION] if base.profile != "paper" else [])  # the paper's plant has no mixer
     try:
-        res = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False, record=RECORD)
+        res = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False, record=record)
     except SimulationError as e:
         return {"ok": False, "time": float(e.time), "why": str(e).splitlines()[0]}
     # the last row is sampled but never held over a step, as in the simulate table
-    return {"ok": True, "channels": channel_metrics(res[:-1], t_settle=t_settle)}
+    return {"ok": True, "channels": channel_metrics(res[:-1], t_settle=t_settle),
+            "saturated": saturated_fraction(res[:-1])}
 
 
 def _stats(values: list[float]) -> dict[str, float] | None:
@@ -86,7 +89,8 @@ def spread(base: Scenario, *, fmu_dir: str = "fmus", runs: int = 10, eps: float 
         except KeyboardInterrupt:
             pool.shutdown(wait=True, cancel_futures=True)
             raise
-    out: dict[str, Any] = {"runs": runs, "eps": eps, "seed": seed, "t_stop": base.t_stop, "h": base.h,
+    out: dict[str, Any] = {"profile": base.profile, "runs": runs, "eps": eps, "seed": seed,
+                           "t_stop": base.t_stop, "h": base.h,
                            "t_settle": t_settle, "plant": base.plant, "controller": base.controller,
                            "modes": {}}
     for tr in triggers:
@@ -98,6 +102,7 @@ def spread(base: Scenario, *, fmu_dir: str = "fmus", runs: int = 10, eps: float 
             "channels": {ch: {key: _stats([r["channels"][ch][key] for r in ok
                                            if r["channels"][ch][key] is not None])
                               for key in ("transmissions", "max_abs_after")} for ch in CHANNELS},
+            "saturated": _stats([r["saturated"] for r in ok if r.get("saturated") is not None]),
         }
     return out
 
@@ -111,7 +116,7 @@ def _cell(s: dict | None, fmt: str) -> str:
 def markdown(out: dict[str, Any]) -> str:
     """The spread as a Markdown table: median [min, max] per channel."""
     head = "| | " + " | ".join(CHANNELS) + " |\n|---|" + "---|" * 6
-    lines = [f"{out['runs']} runs per trigger mode, eta0 perturbed by {out['eps']:g} x U[-1, 1] "
+    lines = [f"{out.get('profile', 'paper')} profile: {out['runs']} runs per trigger mode, eta0 perturbed by {out['eps']:g} x U[-1, 1] "
              f"(seed {out['seed']}), {out['t_stop']:g} s at h = {out['h'] * 1e3:g} ms; "
              "median [min, max] over the runs that finished.", "", head]
     for tr, m in out["modes"].items():
@@ -123,6 +128,10 @@ def markdown(out: dict[str, Any]) -> str:
         ch = m["channels"]
         lines.append(f"| largest \\|v1\\| after {out['t_settle']:g} s, {tr}-triggered (rad / m) | "
                      + " | ".join(_cell(ch[c]["max_abs_after"], "{:.3f}") for c in CHANNELS) + " |")
+    for tr, m in out["modes"].items():
+        if m.get("saturated"):
+            lines.append(f"| mixer saturated after 2 s, {tr}-triggered (%) | "
+                         + _cell({k: 100 * v for k, v in m["saturated"].items()}, "{:.1f}") + " | | | | | |")
     for tr, m in out["modes"].items():
         stopped = m["stopped"]
         lines.append("")

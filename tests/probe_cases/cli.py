@@ -78,8 +78,8 @@ sys.exit(main(["--fmu-dir", str(FMU_DIR), "campaign", str(spec), "--quiet"]))
          r"(?=.*transmissions, time-trig\.\s+12\s+12\s+12\s+12\s+12\s+12)"
          r"(?!.*transmissions, event-trig\.)"
          r"(?=.*error: the event-triggered run failed \(above\); the table shows the time-triggered run only)",
-         argv=Q + ["simulate", "--step", "0.005", "--stop-time", "0.06", "--quiet", "--no-plots",
-                   "-o", "{TMP}/out"], exit_codes=[1]),
+         argv=Q + ["simulate", "--profile", "paper", "--step", "0.005", "--stop-time", "0.06", "--quiet",
+                   "--no-plots", "-o", "{TMP}/out"], exit_codes=[1]),
     Case("corrupt_fmu_simulate", "quadfmu simulate with a corrupt QuadrotorPlant.fmu in --fmu-dir",
          NO_TB + r".*error: FMU file \S*/bad/QuadrotorPlant\.fmu of component 'plant' is not a readable FMU "
          r"\(truncated or corrupt\? rebuild it\)",
