@@ -12,7 +12,7 @@ from fmu_common import ssv
 from . import FOLDER
 
 TABLE1 = "the paper, Table 1"
-PHYSICAL = "docs of issue 8 (the physical vehicle 'paper_x')"
+PHYSICAL = "issue 8, the shared spec of the physical vehicle 'paper_x'"
 PX4_BASE = ("PX4/PX4-gazebo-models models/x500_base/model.sdf "
             "(commit 008216ec29bd87a0226576f72d5c96c0bdf53ca8)")
 PX4_MOTOR = ("PX4/PX4-gazebo-models models/x500/model.sdf "
