@@ -167,3 +167,32 @@ def test_ssp_masters_twice_in_one_process_without_hygiene(fmu_dir, tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "rows [50, 50, 51, 51] sys.path unchanged True" in proc.stdout
+
+
+EXIT_WITH_LIVE_INSTANCE = """
+import ctypes, os, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+md = read_model_description(sys.argv[1])
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(sys.argv[1]), modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="left_alive")
+s.instantiate()
+registry = next(m for k, m in sys.modules.items() if k.startswith("_fmubuild_bundles_"))
+paths = sorted(registry.exit_guard_paths)
+loaded = [bool(ctypes.CDLL(p, mode=os.RTLD_NOLOAD | os.RTLD_NOW)) for p in paths]
+print("guarded", len(paths), "loaded", loaded)
+"""
+
+
+def test_exit_with_a_live_instance_releases_the_py_state_first(fmu_dir):
+    """pythonfmu 0.7's PyState is freed by a C++ static destructor and then written to by the
+    library's destructor when a process exits with the library loaded (valgrind: invalid read in
+    finalizePythonInterpreter, 8 bytes inside a freed block of 128). The shim registers the
+    binary of every instance for release at interpreter exit (before the C destructors); this is
+    the registration. The run under valgrind, before and after, is in the README."""
+    import subprocess
+    path = fmu_path(SPECS[0], fmu_dir)
+    proc = subprocess.run([sys.executable, "-c", EXIT_WITH_LIVE_INSTANCE, str(path)], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "guarded 1 loaded [True]" in proc.stdout, proc.stdout
