@@ -1,0 +1,124 @@
+"""The profiles of orchestration/study/profiles.py: what `--profile paper|flight` runs.
+
+Core tier (no FMU) except the last test, which runs `quadfmu simulate` with both profiles."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from controller_fmu import profiles as controller_profiles
+from orchestration.campaign.spec import SpecError, parse_spec
+from orchestration.study import profiles as P
+from orchestration.study.scenario import STEP, Scenario
+from plant_fmu import vehicles
+from plant_fmu.parameters import PlantParameters
+
+
+def test_paper_profile_is_the_reproduction_as_it_was():
+    sc = P.scenario("paper")
+    assert sc == Scenario(profile="paper")  # no start value moves: the golden and spread numbers hold
+    assert sc.h == STEP and sc.plant == {} and sc.controller == {}
+
+
+@pytest.mark.parametrize("h, n_sub", [(0.001, 1), (0.005, 5), (0.01, 10), (0.0025, 3)])
+def test_flight_profile_is_the_vehicle_the_faults_and_the_flight_ssv(h, n_sub):
+    sc = P.scenario("flight", h=h)
+    assert sc.profile == "flight" and sc.h == h
+    for name, value in vehicles.load("paper_x").items():
+        assert sc.plant[name] == value
+    assert sc.plant["actuation"] == "rotors" and sc.plant["form"] == "rigid_body"
+    assert sc.plant["n_sub"] == n_sub  # the plant integrates at 1 ms or finer
+    assert sc.controller == controller_profiles.load("flight")
+    assert P.scenario("flight").h == 0.005  # the paper's step is the flight default
+    # the start values make a valid plant (the FMU runs the same check at initialization)
+    PlantParameters(**_dataclass_kwargs(sc.plant))
+
+
+def test_overrides_win_over_the_profile():
+    sc = P.scenario("flight", plant={"rho_r_1": 0.5}, controller={"mu_1": 0.2})
+    assert sc.plant["rho_r_1"] == 0.5 and sc.controller["mu_1"] == 0.2
+    assert sc.plant["rho_r_2"] == P.ROTOR_EFFECTIVENESS
+
+
+def test_unknown_profile_is_refused_naming_the_valid_ones():
+    with pytest.raises(ValueError, match=r"profile = 'fly' is not one of paper, flight"):
+        P.scenario("fly")
+
+
+def test_physical_scenario_magnitudes_follow_from_the_vehicle():
+    """The authority table, recomputed from paper_x.ssv and the rotor effectiveness; then the
+    bias is 20 % and the disturbance 10 % of it (docs/DEPARTURES.md, "The physical scenario")."""
+    v = vehicles.load("paper_x")
+    m, g, a, f_max, k_m = v["m"], v["g"], v["a"], v["f_max"], v["k_m"]
+    headroom = P.ROTOR_EFFECTIVENESS * f_max - m * g / 4  # N per rotor, up, at hover
+    arm = a / math.sqrt(2)  # X layout
+    roll = 4 * headroom * arm / a  # tau_phi units: the moment is a * tau_phi
+    expected = (roll, roll, 4 * headroom * k_m, 4 * headroom, m * g * math.tan(math.radians(30)),
+                m * g * math.tan(math.radians(30)))
+    for got, want in zip(P.AUTHORITY, expected):
+        assert got == pytest.approx(want, rel=2e-3)
+    faults = P.physical_faults()
+    g_i = PlantParameters(m=m, Ix=v["Ix"], Iy=v["Iy"], Iz=v["Iz"], a=a).g_i
+    for i in range(6):
+        assert faults[f"rho_{i + 1}"] == 1.0
+        assert faults[f"b_amp_{i + 1}"] == pytest.approx(0.2 * expected[i], rel=2e-3)
+        assert faults[f"d_amp_{i + 1}"] == pytest.approx(0.1 * expected[i] * g_i[i], rel=2e-3)
+    assert [faults[f"rho_r_{k}"] for k in range(1, 5)] == [0.8] * 4
+
+
+def test_campaign_profile_key():
+    text = """
+[campaign]
+name = "x"
+profile = "{profile}"
+t_stop = 1.0
+h = 0.005
+[[vary]]
+name = "rho"
+targets = ["plant.rho_r_1"]
+values = [1.0, 0.5]
+"""
+    spec = parse_spec(text.format(profile="flight"))
+    assert spec.profile == "flight" and spec.settings()["profile"] == "flight"
+    case = spec.cases()[1]
+    assert case.plant["rho_r_1"] == 0.5 and case.plant["actuation"] == "rotors"
+    assert case.controller == controller_profiles.load("flight")
+    with pytest.raises(SpecError, match=r"profile = 'bogus' is not one of \('paper', 'flight'\)"):
+        parse_spec(text.format(profile="bogus"))
+
+
+def _dataclass_kwargs(start_values: dict) -> dict:
+    """FMU start values (flat names such as rho_r_1) as PlantParameters keyword arguments."""
+    base = PlantParameters()
+    out: dict = {}
+    for name, value in start_values.items():
+        if hasattr(base, name):
+            out[name] = value
+            continue
+        field, _, idx = name.rpartition("_")
+        vec = list(out.get(field, getattr(base, field)))
+        vec[int(idx) - 1] = value
+        out[field] = tuple(vec)
+    return out
+
+
+@pytest.mark.fmu
+def test_simulate_runs_both_profiles_side_by_side(fmu_dir, tmp_path, capsys):
+    from orchestration.cli import main
+
+    out = tmp_path / "out"
+    assert main(["--fmu-dir", str(fmu_dir), "simulate", "--stop-time", "0.5", "--no-plots", "-o", str(out),
+                 "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.index("the paper's profile on the paper's plant") < printed.index("the flight profile on the physical vehicle")
+    paper = json.loads((out / "summary.json").read_text())
+    flight = json.loads((out / "flight" / "summary.json").read_text())
+    assert paper["scenario"]["profile"] == "paper" and paper["scenario"]["h"] == 0.001
+    assert flight["scenario"]["profile"] == "flight" and flight["scenario"]["h"] == 0.005
+    assert flight["scenario"]["plant"]["actuation"] == "rotors"
+    assert flight["time"]["channels"]["z"]["transmissions"] == 100  # 0.5 s at 5 ms
+    assert paper["time"]["channels"]["z"]["transmissions"] == 500
+    for folder in (out, out / "flight"):
+        assert sorted(p.name for p in folder.glob("*.csv")) == ["result.csv", "result_time_triggered.csv"]
