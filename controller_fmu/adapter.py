@@ -82,9 +82,12 @@ PARAMETER_DOCS = {
     "f_max": ("N", "per-rotor thrust limit of the actuator-aware saturation, commanded units (0: off)"),
     "k_m": ("m", "rotor yaw moment per newton of thrust, for the saturation's mixer"),
     "rotor_layout": (None, "rotor layout of the saturation's mixer: 'x' or 'plus'"),
-    "aw_gain": ("1", "anti-windup gain on z2 of (u_sat - u_a), in [0, 1] (0: off)"),
+    "thrust_keep": ("1", "share of the collective thrust kept when roll/pitch needs room, [0, 1] (0: roll/pitch first)"),
+    "u_max": (_FORCE, "bound of the intermediate law beta before the trigger (0: none)", CHANNELS),
+    "aw_gain": ("1", "anti-windup gain on z2 of (u_sat - u_a) and of the u_max clip, in [0, 1] (0: off)"),
     "wn_d": ("rad/s", "natural frequency of the limited command filter on phi_d, theta_d (0: off, eq. 4 differentiator)"),
     "rate_d": ("rad/s", "rate limit of the command filter on phi_d, theta_d (inf: none)"),
+    "accel_d": ("rad/s2", "acceleration limit of the command filter on phi_d, theta_d (inf: none)"),
     "t_ramp": ("s", "shaped start: psi, z, x, y references blend from the initial state over t_ramp (0: off)"),
 }
 

@@ -46,7 +46,8 @@ _VIEWS = (("u_a", K.O_UA), ("beta", K.O_BETA), ("alpha1", K.O_A1), ("alpha2", K.
           ("zeta2", K.O_Z2), ("eta_d", K.O_ETAD), ("eta_d_dot", K.O_ETADD), ("eta", K.O_ETA),
           ("eta_dot", K.O_ETADOT))
 # flight-profile fields: (name, offset, length)
-_FLIGHT_VIEWS = (("u_sat", K.O_USAT, 6), ("u_cmd", K.O_CMD, 4), ("att_raw", K.O_RAW, 2))
+_FLIGHT_VIEWS = (("u_sat", K.O_USAT, 6), ("u_cmd", K.O_CMD, 4), ("att_raw", K.O_RAW, 2),
+                 ("beta_clip", K.O_BCLIP, 6))
 _derivative = python_function(K.derivative)
 _attitude_reference = python_function(K.attitude_reference)
 
@@ -80,6 +81,7 @@ class ControlOutput:
     u_sat: np.ndarray  # per channel, what the actuators and limits realise of u_a
     u_cmd: np.ndarray  # commands sent: tau_T [N], tau_phi, tau_theta [N], tau_psi [N m]
     att_raw: np.ndarray  # phi_d, theta_d of the conversion, before the command filter, rad
+    beta_clip: np.ndarray  # beta clipped by u_max minus beta unclipped (0 with u_max = inf)
 
 
 class _View:

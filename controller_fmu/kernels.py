@@ -41,8 +41,9 @@ O_UA, O_BETA, O_A1, O_A2, O_V1, O_Z2, O_ETAD, O_ETADD, O_ETA, O_ETADOT = (6 * k 
 O_S, O_TAU = 60, 63
 # flight profile: u_sat (6, what the saturation and the limits let through, per channel), the
 # actuator commands (tau_T, tau_phi, tau_theta, tau_psi) and phi_d, theta_d before the filter
-O_USAT, O_CMD, O_RAW = 64, 70, 74
-N_OUT = 76
+# and the clip of beta by u_max (clipped - unclipped, 6)
+O_USAT, O_CMD, O_RAW, O_BCLIP = 64, 70, 74, 76
+N_OUT = 82
 
 # --- sample tuple: eta (6), eta_dot (6), ref = (psi_d, z_d, x_d, y_d), ref_dot (4)
 S_ETA, S_ETADOT, S_REF, S_REFDOT = 0, 6, 12, 16
@@ -50,15 +51,15 @@ N_SAMPLE = 20
 
 # --- parameters: per-channel vectors (6 entries each; k2, l2, h use the first 3), then scalars
 _VECTORS = ("R", "L1", "L2", "p1", "p2", "q1", "q2", "r1", "r2", "k1", "l1", "mu", "kappa", "s1", "s2",
-            "g_i", "g_rho", "k2", "l2", "h")
+            "g_i", "g_rho", "k2", "l2", "h", "u_max")
 (_R, _L1, _L2, _P1, _P2, _Q1, _Q2, _R1, _R2, _K1, _L1A, _MU, _KAPPA, _S1, _S2,
- _GI, _GRHO, _K2, _L2A, _H) = (6 * k for k in range(len(_VECTORS)))
+ _GI, _GRHO, _K2, _L2A, _H, _UMAX) = (6 * k for k in range(len(_VECTORS)))
 _SC = 6 * len(_VECTORS)
 (_N, _MG, _FLOOR, _TILT, _RD, _L1D, _L2D, _WIDTH, _SCHEME, _TRIGGER, _ATTSRC, _NSUB, _NC) = range(_SC, _SC + 13)
 # flight profile: scalars, then the rotor geometry (x_j, y_j, spin_j of the four rotors)
-(_BFORM, _GMAX, _FMAX, _KM, _ARM, _AW, _WND, _RATED, _TRAMP) = range(_SC + 13, _SC + 22)
-_ROTX, _ROTY, _SPIN = _SC + 22, _SC + 26, _SC + 30
-_CENTERS = _SC + 34  # the fuzzy centres follow
+(_BFORM, _GMAX, _FMAX, _KM, _ARM, _AW, _WND, _RATED, _TRAMP, _TKEEP, _ACCD) = range(_SC + 13, _SC + 24)
+_ROTX, _ROTY, _SPIN = _SC + 24, _SC + 28, _SC + 32
+_CENTERS = _SC + 36  # the fuzzy centres follow
 FTCFB, CFB, DSC = (float(SCHEMES.index(s)) for s in ("FTCFB", "CFB", "DSC"))
 TIME_TRIGGERED = float(TRIGGER_MODES.index("time"))
 TRANSMITTED = float(ATTITUDE_REFERENCE_SOURCES.index("transmitted"))
@@ -71,7 +72,8 @@ def pack_parameters(p: ControllerParameters) -> list[float]:
     vec = {"R": p.R, "L1": p.L1, "L2": p.L2, "p1": p.p1, "p2": p.p2, "q1": p.q1, "q2": p.q2,
            "r1": p.r1 if fractional_ec else (0.0,) * 6, "r2": p.r2 if fractional_ec else (0.0,) * 6,
            "k1": p.k1, "l1": p.l1, "mu": p.mu, "kappa": p.kappa, "s1": p.s1, "s2": p.s2, "g_i": p.g_i,
-           "g_rho": tuple(g * r for g, r in zip(p.g_i, p.rho_c)), "k2": p.k2, "l2": p.l2, "h": p.h}
+           "g_rho": tuple(g * r for g, r in zip(p.g_i, p.rho_c)), "k2": p.k2, "l2": p.l2, "h": p.h,
+           "u_max": p.u_max}
     P = []
     for name in _VECTORS:
         v = [float(x) for x in vec[name]]
@@ -81,7 +83,7 @@ def pack_parameters(p: ControllerParameters) -> list[float]:
           float(ATTITUDE_REFERENCE_SOURCES.index(p.attitude_reference)), float(p.n_sub),
           float(len(p.fuzzy_centers))]
     P += [float(BETA_FORMS.index(p.beta_form)), p.Gamma_max, p.f_max, p.k_m, p.a, p.aw_gain, p.wn_d, p.rate_d,
-          p.t_ramp]
+          p.t_ramp, p.thrust_keep, p.accel_d]
     # rotor j at 45 + 90 j deg ("x") or 90 j deg ("plus") from the body x axis, spins alternating
     first = {"x": 45.0, "plus": 0.0}[p.rotor_layout]
     ROTOR_LAYOUTS.index(p.rotor_layout)  # the table above covers every layout
@@ -190,12 +192,12 @@ def mixer_saturate(P, T, tau_phi, tau_theta, tau_psi):
     """The commands that four rotors in [0, f_max] can give (actuator-aware saturation): rotor
     thrusts f_j = T/4 + r_j + y_j with the roll/pitch part r_j = (M_x y_j - M_y x_j)/(2a^2) and
     the yaw part y_j = M_z s_j/(4 k_m), (M_x, M_y, M_z) = (a tau_phi, a tau_theta, tau_psi).
-    Priorities as in flight stacks: roll/pitch first (scaled by one factor, so the direction is
-    kept, only if no collective thrust fits it), then the collective thrust (moved as little as
-    the roll/pitch part needs), then yaw (scaled to the room left). Measured: with the collective
-    first the loop diverged (docs/evidence/flight/DESIGN.md). Returns (tau_T, tau_phi,
-    tau_theta, tau_psi) of the rotor thrusts that result."""
-    f_max, a, km = P[_FMAX], P[_ARM], P[_KM]
+    Priorities: roll/pitch and the collective share the rotors' range: the collective c = T/4
+    may move within [k c, c + (1 - k)(f_max - c)], k = thrust_keep, as far as roll/pitch needs
+    (k = 0: roll/pitch first, k = 1: the collective first); what roll/pitch still cannot get is
+    scaled by one factor (its direction is kept); yaw gets the room left. Returns (tau_T,
+    tau_phi, tau_theta, tau_psi) of the rotor thrusts that result."""
+    f_max, a, km, k = P[_FMAX], P[_ARM], P[_KM], P[_TKEEP]
     c = 1.0 / (2.0 * a * a)
     Mx, My = a * tau_phi, a * tau_theta
     rmin = math.inf
@@ -204,11 +206,18 @@ def mixer_saturate(P, T, tau_phi, tau_theta, tau_psi):
         r = (Mx * P[_ROTY + j] - My * P[_ROTX + j]) * c
         rmin = min(rmin, r)
         rmax = max(rmax, r)
+    c4 = min(max(0.25 * T, 0.0), f_max)
+    lo, hi = k * c4, c4 + (1.0 - k) * (f_max - c4)  # where the collective may go
+    flo, fhi = -rmin, f_max - rmax  # collectives that fit all of roll/pitch
+    if flo <= fhi and max(flo, lo) <= min(fhi, hi):
+        base = min(max(c4, max(flo, lo)), min(fhi, hi))
+    elif rmax - rmin > f_max:  # no collective fits: aim at the one of the scaled roll/pitch
+        base = min(max(-f_max / (rmax - rmin) * rmin, lo), hi)
+    else:
+        base = min(max(min(max(c4, flo), fhi), lo), hi)
     s_rp = 1.0
-    if rmax - rmin > f_max:  # no collective thrust fits: scale roll/pitch to the full span
-        s_rp = f_max / (rmax - rmin)
-    # collective T/4 within [-s rmin, f_max - s rmax], as close to the demand as it allows
-    base = min(max(0.25 * T, -s_rp * rmin), f_max - s_rp * rmax)
+    for j in range(4):
+        s_rp = min(s_rp, fit_share(base, (Mx * P[_ROTY + j] - My * P[_ROTX + j]) * c, f_max))
     s_y = 1.0
     for j in range(4):
         f0 = base + s_rp * (Mx * P[_ROTY + j] - My * P[_ROTX + j]) * c
@@ -246,11 +255,13 @@ def shaped_reference(P, A, t, s, k):
 
 
 @helper
-def command_filter_dot(w1, w2, target, wn, rate, mag):
+def command_filter_dot(w1, w2, target, wn, rate, mag, accel):
     """Magnitude- and rate-limited second-order command filter (Farrell, Polycarpou, Sharma and
-    Dong, IEEE TAC 54(6), 2009, Fig. 2), damping 1: w2' = 2 wn (S_rate(wn/2 (S_mag(target) - w1)) - w2)."""
+    Dong, IEEE TAC 54(6), 2009, Fig. 2), damping 1: w2' = 2 wn (S_rate(wn/2 (S_mag(target) - w1)) - w2),
+    and w2' itself bounded by accel (the attitude loop feeds the reference's acceleration forward
+    through alpha1c_dot, so this bounds what the reference asks of the actuators)."""
     v = 0.5 * wn * (min(max(target, -mag), mag) - w1)
-    return 2.0 * wn * (min(max(v, -rate), rate) - w2)
+    return min(max(2.0 * wn * (min(max(v, -rate), rate) - w2), -accel), accel)
 
 
 # ----------------------------------------------------------------------------- output function
@@ -289,10 +300,16 @@ def laws(P, X, i, eta_i, eta_dot_i, eta_d, eta_d_dot, S, fuzzy, ob):
     ob[O_Z2 + i] = zeta2
     ob[O_A2 + i] = alpha2
     if P[_BFORM] == LINEAR:
-        ob[O_BETA + i] = -(1.0 + mu) * (alpha2 + s1 * math.tanh(zeta2 * s1 / kappa))
+        beta = -(1.0 + mu) * (alpha2 + s1 * math.tanh(zeta2 * s1 / kappa))
     else:
-        ob[O_BETA + i] = -(1.0 + mu) * (alpha2 * math.tanh(zeta2 * alpha2 / kappa)
-                                        + s1 * math.tanh(zeta2 * s1 / kappa))
+        beta = -(1.0 + mu) * (alpha2 * math.tanh(zeta2 * alpha2 / kappa) + s1 * math.tanh(zeta2 * s1 / kappa))
+    ob[O_BCLIP + i] = 0.0
+    umax = P[_UMAX + i]
+    if umax > 0.0:  # the law within the channel's authority, before the trigger sees it
+        clipped = min(max(beta, -umax), umax)
+        ob[O_BCLIP + i] = clipped - beta
+        beta = clipped
+    ob[O_BETA + i] = beta
 
 
 @helper
@@ -443,7 +460,7 @@ def derivative(P, X, ob, dX):
             dX[_Z1 + i] = -P[_P1 + i] * z1 + z2 + (eps1 - alpha1) - P[_R1 + i] * sig(z1, n)
             dX[_Z2 + i] = -P[_P2 + i] * z2 - z1 - P[_R2 + i] * sig(z2, n)
             if P[_AW] > 0.0:  # anti-windup: z2 takes up what the actuators could not give
-                dX[_Z2 + i] += P[_AW] * P[_GRHO + i] * (ob[O_USAT + i] - ob[O_UA + i])
+                dX[_Z2 + i] += P[_AW] * P[_GRHO + i] * (ob[O_USAT + i] - ob[O_UA + i] + ob[O_BCLIP + i])
         dX[_LAM + i] = P[_K1 + i] * P[_GI + i] * zeta2 - P[_L1A + i] * X[_LAM + i]  # eqs. (13), (24)
         if i < 3:  # eq. (14)
             h = P[_H + i]
@@ -457,7 +474,7 @@ def derivative(P, X, ob, dX):
         w1, w2 = X[_W1 + j], X[_W2 + j]
         dX[_W1 + j] = w2
         if wn > 0.0:
-            dX[_W2 + j] = command_filter_dot(w1, w2, ob[O_RAW + j], wn, P[_RATED], P[_TILT])
+            dX[_W2 + j] = command_filter_dot(w1, w2, ob[O_RAW + j], wn, P[_RATED], P[_TILT], P[_ACCD])
         else:
             dX[_W2 + j] = finite_time_filter_dot(w1, w2, ob[O_ETAD + j], P[_RD], P[_L1D], P[_L2D])
 

@@ -105,6 +105,12 @@ class ControllerParameters:
     f_max: float = 0.0  # N
     k_m: float = 0.016  # m, yaw moment per newton of rotor thrust (used when f_max > 0)
     rotor_layout: str = "x"
+    # share of the collective thrust the saturation keeps when roll/pitch needs room: the
+    # collective c may move within [k c, c + (1 - k)(f_max - c)]; 0: roll/pitch first
+    thrust_keep: float = 0.0  # 1
+    # bound of the intermediate law per channel before the trigger (the channel's authority):
+    # beta_i is clipped to [-u_max_i, u_max_i]; 0: off
+    u_max: tuple[float, ...] = field(default=_rep(0.0))  # N (N m for psi)
     # anti-windup through the error compensation: z2_i' gets aw_gain*g_i*rho_c_i*(u_sat_i - u_a_i)
     # (u_sat: what the saturation, tilt_max and the attitude-reference filter let through); 0: off
     aw_gain: float = 0.0  # 1
@@ -113,6 +119,7 @@ class ControllerParameters:
     # derivative become the attitude references. 0: phi_d, theta_d raw, derivative from eq. (4)
     wn_d: float = 0.0  # rad/s
     rate_d: float = math.inf  # rad/s
+    accel_d: float = math.inf  # rad/s^2, bound on the filter's acceleration (used with wn_d > 0)
     # shaped start: the psi, z, x, y references start at the measured initial state and blend into
     # the reference with 1 - (3 s^2 - 2 s^3), s = t/t_ramp (C1); 0: off
     t_ramp: float = 0.0  # s
@@ -180,7 +187,11 @@ def validate(c: ControllerParameters) -> None:
     _check("f_max", c.f_max, math.isfinite(c.f_max) and c.f_max >= 0, "[0, inf) (0: off)")
     _check("k_m", c.k_m, math.isfinite(c.k_m) and c.k_m > 0, "(0, inf)")
     _check("rotor_layout", c.rotor_layout, c.rotor_layout in ROTOR_LAYOUTS, str(ROTOR_LAYOUTS))
+    for i, x in enumerate(c.u_max, start=1):
+        _check(f"u_max_{i}", x, x >= 0, "[0, inf) (0: off)")
+    _check("thrust_keep", c.thrust_keep, 0 <= c.thrust_keep <= 1, "[0, 1]")
     _check("aw_gain", c.aw_gain, 0 <= c.aw_gain <= 1, "[0, 1]")
     _check("wn_d", c.wn_d, math.isfinite(c.wn_d) and c.wn_d >= 0, "[0, inf) (0: off)")
     _check("rate_d", c.rate_d, c.rate_d > 0, "(0, inf]")
+    _check("accel_d", c.accel_d, c.accel_d > 0, "(0, inf]")
     _check("t_ramp", c.t_ramp, math.isfinite(c.t_ramp) and c.t_ramp >= 0, "[0, inf) (0: off)")

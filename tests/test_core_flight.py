@@ -34,9 +34,10 @@ def _run(p: ControllerParameters, n: int = 400, h: float = 0.005, eta=ETA0, eta_
 
 @pytest.mark.parametrize("off", [{"beta_form": "tanh"}, {"Gamma_max": math.inf}, {"f_max": 0.0},
                                  {"aw_gain": 0.0}, {"wn_d": 0.0}, {"rate_d": math.inf}, {"t_ramp": 0.0},
-                                 {"k_m": 0.03, "rotor_layout": "plus"}])
+                                 {"accel_d": math.inf}, {"u_max": (0.0,) * 6},
+                                 {"k_m": 0.03, "rotor_layout": "plus", "thrust_keep": 0.5}])
 def test_mechanism_off_is_the_paper_profile(off):
-    """Each mechanism at its OFF value (and k_m, rotor_layout, which act only with f_max > 0)
+    """Each mechanism at its OFF value (and k_m, rotor_layout, thrust_keep, which act only with f_max > 0)
     gives outputs and states identical, bit for bit, to the defaults."""
     a = _run(ControllerParameters(), n=200)[1]
     b = _run(ControllerParameters(**off), n=200)[1]
@@ -84,10 +85,11 @@ def test_mixer_keeps_roll_pitch_direction():
 
 
 def test_command_filter_respects_rate_and_magnitude():
-    """With wn_d > 0 the attitude references follow phi_d, theta_d within the rate limit rate_d
-    and the magnitude tilt_max, whatever the conversion asks (here a large position error)."""
-    rate, tilt = 0.5, math.radians(20)
-    p = ControllerParameters(wn_d=12.0, rate_d=rate, tilt_max=tilt)
+    """With wn_d > 0 the attitude references follow phi_d, theta_d within the rate limit rate_d,
+    the acceleration limit accel_d and the magnitude tilt_max, whatever the conversion asks (here
+    a large position error)."""
+    rate, tilt, acc = 0.5, math.radians(20), 3.0
+    p = ControllerParameters(wn_d=12.0, rate_d=rate, tilt_max=tilt, accel_d=acc)
     _, outs = _run(p, n=600, eta=(0.0, 0.0, 0.0, 0.0, 3.0, -3.0))
     ref = np.array([o.eta_d[:2] for o, _, _ in outs])
     rates = np.array([o.eta_d_dot[:2] for o, _, _ in outs])
@@ -96,6 +98,30 @@ def test_command_filter_respects_rate_and_magnitude():
     assert np.abs(rates).max() <= rate * (1 + 1e-6)
     assert np.abs(np.diff(ref, axis=0)).max() <= rate * 0.005 * (1 + 1e-6)
     assert np.abs(ref).max() <= tilt * (1 + 1e-6)
+    assert np.abs(np.diff(rates, axis=0)).max() <= acc * 0.005 * (1 + 1e-6)
+    assert np.abs(np.diff(rates, axis=0)).max() >= 0.9 * acc * 0.005  # the limit is reached
+
+
+def test_u_max_bounds_beta():
+    """beta_i stays in [-u_max_i, u_max_i]; the clip is reported in beta_clip."""
+    u_max = (1.0, 2.0, 0.1, 3.0, 0.5, 0.5)
+    _, outs = _run(ControllerParameters(u_max=u_max), n=200, eta=(0.3, -0.3, 1.0, 0.0, 2.0, -2.0))
+    beta = np.array([o.beta for o, _, _ in outs])
+    clip = np.array([o.beta_clip for o, _, _ in outs])
+    assert (np.abs(beta) <= np.array(u_max)).all()
+    assert (np.abs(clip) > 0).any(axis=0).all()  # every channel is clipped at some sample
+
+
+@pytest.mark.parametrize("k", [0.0, 1.0])
+def test_thrust_keep(k):
+    """thrust_keep = 1 keeps the collective thrust and scales roll/pitch; 0 moves the
+    collective so that all of roll/pitch fits when some collective can."""
+    P = K.pack_parameters(ControllerParameters(f_max=8.55, thrust_keep=k))
+    T, tp, tt, _ = _mixer(P, 33.0, 6.0, 0.0, 0.0)  # near full thrust, roll needs room above
+    if k == 1.0:
+        assert T == pytest.approx(33.0, abs=1e-9) and tp < 6.0
+    else:
+        assert tp == pytest.approx(6.0, rel=1e-12) and T < 33.0
 
 
 def test_anti_windup_bounds_the_compensation_under_saturation():
@@ -144,8 +170,10 @@ def test_shaped_start_is_continuous_and_joins_the_reference():
 
 @pytest.mark.parametrize("name,value", [("beta_form", "sign"), ("Gamma_max", 0.0), ("f_max", -1.0),
                                         ("k_m", 0.0), ("rotor_layout", "h"), ("aw_gain", 1.5),
-                                        ("wn_d", math.nan), ("rate_d", 0.0), ("t_ramp", -1.0)])
+                                        ("wn_d", math.nan), ("rate_d", 0.0), ("t_ramp", -1.0), ("accel_d", 0.0),
+                                        ("thrust_keep", 1.5), ("u_max", (1.0, 1.0, -1.0, 1.0, 1.0, 1.0)),
+                                        ("u_max", (math.nan,) * 6)])
 def test_new_parameters_validated(name, value):
     """Bad values are a ValueError naming the parameter, the value and the valid range."""
-    with pytest.raises(ValueError, match=rf"{name} = .* is outside the valid range"):
+    with pytest.raises(ValueError, match=rf"{name}(_\d)? = .* is outside the valid range"):
         ControllerParameters(**{name: value})

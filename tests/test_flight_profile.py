@@ -74,15 +74,29 @@ def test_fmu_and_core_fly_the_foreign_plant_alike(controller_fmu):
     assert m_fmu.transmissions == m_core.transmissions
 
 
+@pytest.fixture(scope="module")
+def flight_run(controller_fmu):
+    """14 s at h = 5 ms, event-triggered, the Sect. 5 scenario on paper_x (errors over [12, 14] s)."""
+    return fp.fly_fmu(controller_fmu, profiles.load("flight"), h=0.005, t_end=14.0)
+
+
 @pytest.mark.fmu
-@pytest.mark.xfail(strict=True, reason="measured (docs/evidence/flight/DESIGN.md): the flight profile, "
-                   "event-triggered at 5 ms, keeps the mixer saturated most of the time and loses "
-                   "height (z error > 1 m after 12 s); the requirement is not met yet")
-def test_flight_profile_flies_the_foreign_plant(controller_fmu):
-    """Requirement (issue 8, notes/PHYSICAL.md) on a 14 s run at h = 5 ms, event-triggered: no
-    divergence; over [12, 14] s |position error| < 0.05 m, |yaw error| < 0.05 rad,
-    |roll/pitch - reference| < 0.05 rad; mixer saturated < 5 % of the samples after 2 s."""
-    m = fp.fly_fmu(controller_fmu, profiles.load("flight"), h=0.005, t_end=14.0)
+def test_flight_profile_flies_the_foreign_plant(flight_run):
+    """Requirement (issue 8, notes/PHYSICAL.md): no divergence, and after 12 s
+    |roll/pitch - reference| < 0.05 rad and |yaw error| < 0.05 rad."""
+    m = flight_run
     assert m.diverged_at is None, m.summary()
-    assert all(e < 0.05 for e in m.err_after_12.values()), m.summary()
+    assert all(m.err_after_12[c] < 0.05 for c in ("phi", "theta", "psi")), m.summary()
+    assert all(n <= limit for n, limit in zip(m.transmissions, fp.TABLE2)), m.summary()
+
+
+@pytest.mark.fmu
+@pytest.mark.xfail(strict=True, reason="measured (docs/evidence/flight/DESIGN.md): position errors after 12 s "
+                   "are 0.14-0.34 m (bound 0.05 m) and the mixer is saturated 12-15 % of the time (bound 5 %) "
+                   "event-triggered; the requirement is not met yet")
+def test_flight_profile_meets_position_and_saturation_targets(flight_run):
+    """Requirement (issue 8): after 12 s |position error| < 0.05 m; the mixer saturated less than
+    5 % of the samples after 2 s."""
+    m = flight_run
+    assert all(m.err_after_12[c] < 0.05 for c in ("z", "x", "y")), m.summary()
     assert m.sat_fraction < 0.05, m.summary()
