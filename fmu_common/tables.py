@@ -32,8 +32,9 @@ def parameter_vars(defaults, docs: Mapping[str, tuple], variability: str = "fixe
             for i, v in enumerate(value, start=1):
                 u = unit[i - 1] if isinstance(unit, tuple) else unit
                 where = f", channel {i} ({names[i - 1]})" if names else f", entry {i}"
+                start = float(v) if math.isfinite(v) else math.copysign(_NO_LIMIT, v)  # as below
                 out.append(Var(f"{f.name}_{i}", "parameter", variability, u, f"{text}{where}",
-                               start=float(v)))
+                               start=start))
         else:
             typ = _FMI_TYPE[type(value)]
             start = float(value) if typ == "Real" else value
