@@ -81,14 +81,15 @@ def test_fault_free_run_matches_nominal_plant(fmu_dir, paper_run):
 def test_every_output_is_recorded_by_default(paper_run, fmu_dir):
     """The master records every output of both FMUs when no record list is given (the
     benchmark's "all outputs" row): 29 of the plant (24, and the rotor outputs f_1..f_4 and
-    mixer_saturated) and 45 of the controller, 74 in all."""
+    mixer_saturated) and 53 of the controller (45, and phi_d_raw, theta_d_raw, u_sat_1..6 of
+    the flight profile), 82 in all."""
     outputs = {spec.model_name: [v.name for v in read_model_description(str(fmu_path(spec, fmu_dir))).modelVariables
                                  if v.causality == "output"] for spec in (PLANT, CONTROLLER)}
-    assert {k: len(v) for k, v in outputs.items()} == {PLANT.model_name: 29, CONTROLLER.model_name: 45}
+    assert {k: len(v) for k, v in outputs.items()} == {PLANT.model_name: 29, CONTROLLER.model_name: 53}
     names = [n for n in paper_run.dtype.names if n != "time"]
     assert sorted(names) == sorted([f"plant.{n}" for n in outputs[PLANT.model_name]]
                                    + [f"controller.{n}" for n in outputs[CONTROLLER.model_name]])
-    assert len(names) == 74
+    assert len(names) == 82
 
 
 @pytest.mark.parametrize("comp, name, value, pattern", [
