@@ -100,3 +100,57 @@ def test_flight_profile_meets_position_and_saturation_targets(flight_run):
     m = flight_run
     assert all(m.err_after_12[c] < 0.05 for c in ("z", "x", "y")), m.summary()
     assert m.sat_fraction < 0.05, m.summary()
+
+
+@pytest.mark.fmu
+def test_flight_profile_fmu_state_round_trip(controller_fmu):
+    """fmi2GetFMUstate / fmi2SetFMUstate with the flight profile mid-way through the shaped start
+    (its constants are part of the state): the replay after the restore gives the same commands."""
+    import shutil
+    import tempfile
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(controller_fmu)
+    vr = {v.name: v for v in md.modelVariables}
+    unzip = extract(controller_fmu, tempfile.mkdtemp(prefix="flight_state_"))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="controller")
+    try:
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        for name, value in profiles.load("flight").items():
+            v = vr[name]
+            {"Real": lambda r, x: fmu.setReal(r, [float(x)]), "Integer": lambda r, x: fmu.setInteger(r, [int(x)]),
+             "Boolean": lambda r, x: fmu.setBoolean(r, [bool(x)]),
+             "String": lambda r, x: fmu.setString(r, [str(x)])}[v.type]([v.valueReference], value)
+        fmu.exitInitializationMode()
+        meas = [vr[n].valueReference for n in fp.CHANNELS + tuple(f"{c}_dot" for c in fp.CHANNELS)
+                + ("psi_d", "z_d", "x_d", "y_d", "psi_d_dot", "z_d_dot", "x_d_dot", "y_d_dot")]
+        outs = [vr[n].valueReference for n in ("tau_T", "tau_phi", "tau_theta", "tau_psi", "phi_d", "theta_d")]
+        h = 0.005
+
+        def run(k0, n):
+            y = []
+            for k in range(k0, k0 + n):
+                t = k * h
+                ref, ref_dot = fp.reference(t)
+                eta = (0.01 * math.sin(t), -0.01, math.pi / 4 * (1 - t / 8), 1.0 + 0.1 * t, 1.0, 0.0)
+                fmu.setReal(meas, list(eta) + [0.0] * 6 + list(ref) + list(ref_dot))
+                y.append(fmu.getReal(outs))
+                fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            return y
+
+        run(0, 200)
+        state = fmu.getFMUstate()
+        first = run(200, 100)
+        fmu.setFMUstate(state)
+        again = run(200, 100)
+        fmu.freeFMUstate(state)
+        assert first == again
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+        shutil.rmtree(unzip, ignore_errors=True)
