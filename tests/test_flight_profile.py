@@ -92,7 +92,7 @@ def test_flight_profile_flies_the_foreign_plant(flight_run):
 
 @pytest.mark.fmu
 @pytest.mark.xfail(strict=True, reason="measured (docs/evidence/flight/DESIGN.md): position errors after 12 s "
-                   "are 0.14-0.27 m (bound 0.05 m) and the mixer is saturated 11-17 % of the time (bound 5 %) "
+                   "are 0.13-0.27 m (bound 0.05 m) and the mixer is saturated 14-17 % of the time (bound 5 %) "
                    "event-triggered; the requirement is not met yet")
 def test_flight_profile_meets_position_and_saturation_targets(flight_run):
     """Requirement (issue 8): after 12 s |position error| < 0.05 m; the mixer saturated less than

@@ -40,7 +40,7 @@ FLIGHT: dict = {
     **_vec("l1", [0.01] * 6, f"almost no leakage, so the bias estimate needs no standing error; {LOG}"),
     **_vec("mu", [0.5, 0.5, 0.5, 0.05, 0.05, 0.05], f"position relative thresholds small: with 0.5 the held position forces step phi_d/theta_d, the roll/pitch demand saturates and the vehicle loses height; {LOG}"),
     **_vec("s2", [0.25, 0.1, 0.005, 0.2, 0.1, 0.15], f"absolute trigger thresholds scaled to each channel's authority, set for Table 2's counts; {LOG}"),
-    **_vec("s1", [0.55, 0.25, 0.012, 0.25, 0.15, 0.2], f"above s2/(1 - mu) (eq. 15 requirement); {LOG}"),
+    **_vec("s1", [0.55, 0.25, 0.012, 0.45, 0.22, 0.33], f"above 2 s2, so s1 > s2/(1 - mu) (eq. 15) holds for every mu up to 0.5 (the robustness campaign's range); {LOG}"),
 }
 
 
