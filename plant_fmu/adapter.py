@@ -98,7 +98,8 @@ OUTPUTS = (
     + [Var(f"f_{j}", "output", "continuous", "N", f"thrust rotor {j} produces (actuation 'rotors'; else 0)",
            depends_on=_INPUT_NAMES[:4]) for j in range(1, N_ROTORS + 1)]
     + [Var("mixer_saturated", "output", "discrete", "1", "1 when the mixer had to reduce the commanded "
-           "wrench (thrust, roll/pitch or yaw) to keep every rotor in [0, f_max], else 0", depends_on=_INPUT_NAMES[:4])]
+           "wrench (thrust, roll/pitch or yaw) to keep every rotor in [0, f_max], or a rotor command is at 0 "
+           "or f_max, else 0", depends_on=_INPUT_NAMES[:4])]
 )
 
 _B_NAMES = tuple(f"b_{i}" for i in range(1, len(CHANNELS) + 1))

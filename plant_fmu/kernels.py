@@ -121,7 +121,10 @@ def _scale_limit(p, d, hi, k):
 @helper
 def mix(P, q, c):
     """Mixer: the saturated commands q = (tau_T, tau_phi, tau_theta, tau_psi, ...) to rotor thrust
-    commands c_1..c_4 in [0, f_max]. Returns 1.0 when it had to change the commanded wrench.
+    commands c_1..c_4 in [0, f_max]. Returns 1.0 when it had to change the commanded wrench, or
+    when a rotor command sits at 0 or f_max (within 1e-9 f_max): a controller that saturates its
+    own commands to fit (the flight profile does) keeps rotors at their limit without the mixer
+    changing anything, and such a rotor has no authority left either.
 
     Allocation when the rotors saturate (priority thrust > roll/pitch > yaw):
     1. thrust: tau_T clipped to [0, 4 f_max], shared equally (tau_T/4 each);
@@ -143,6 +146,8 @@ def mix(P, q, c):
     for j in range(4):
         f = base + k_rp * (P[_MPHI + j] * q[1] + P[_MTHETA + j] * q[2]) + k_psi * (P[_MPSI + j] * q[3])
         c[j] = min(max(f, 0.0), fmax)  # against roundoff at the bounds
+        if c[j] <= 1e-9 * fmax or c[j] >= (1.0 - 1e-9) * fmax:
+            sat = 1.0
     if k_rp < 1.0 or k_psi < 1.0:
         sat = 1.0
     return sat

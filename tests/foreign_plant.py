@@ -1,5 +1,5 @@
 """A foreign plant for the controller: the rigid body of eq. (1), coded here from the paper, with
-the rotors, faults and disturbances of the physical vehicle and scenario (notes/PHYSICAL.md,
+the rotors, faults and disturbances of the physical vehicle and scenario (docs/FLIGHT.md,
 issue 8). Written independently of plant_fmu/ (it imports nothing from it) so that a test can
 check the controller FMU flies a model that nobody tuned it against.
 
@@ -41,7 +41,7 @@ def reference(t: float):
 
 @dataclass(frozen=True)
 class Vehicle:
-    """paper_x of notes/PHYSICAL.md, with the physical scenario's faults and disturbances."""
+    """paper_x of docs/FLIGHT.md, with the physical scenario's faults and disturbances."""
     m: float = 2.0  # kg
     g: float = 9.8  # m/s^2
     Ix: float = 0.55  # kg m^2
@@ -169,7 +169,7 @@ TABLE2 = (712, 1636, 367, 271, 246, 260)
 
 @dataclass
 class Metrics:
-    """The targets of notes/PHYSICAL.md, measured on one run."""
+    """The targets of docs/FLIGHT.md, measured on one run."""
     h: float
     t_end: float
     diverged_at: float | None = None

@@ -78,6 +78,18 @@ def test_mixer_reproduces_the_wrench_when_unsaturated(layout):
     assert n_checked > 150  # most random commands were inside the reach
 
 
+def test_a_rotor_commanded_exactly_to_its_limit_counts_as_saturated():
+    """A command that needs no reduction but puts a rotor at f_max (what a controller that
+    saturates its own commands sends) is reported: that rotor has no authority left. Just
+    inside, it is not."""
+    plant = Plant(rotor_plant())
+    at_limit = wrench([8.55, 4.0, 4.0, 4.0])
+    c, sat = plant.mix(at_limit[0], at_limit[1:])
+    assert close(c, [8.55, 4.0, 4.0, 4.0]) and sat
+    inside = wrench([8.5, 4.0, 4.0, 4.0])
+    assert not plant.mix(inside[0], inside[1:])[1]
+
+
 def test_mixer_reduces_yaw_first_keeping_thrust_and_roll_pitch():
     """Hover thrust, a feasible roll/pitch moment and far too much yaw: thrust and roll/pitch come
     out exactly, yaw is reduced (same sign) to the largest value the rotors allow, so at least

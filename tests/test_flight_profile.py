@@ -1,7 +1,7 @@
 """The controller profiles (controller_fmu/profiles/) and the foreign-plant test of issue 8: the
 controller FMU, through fmpy, with flight.ssv, flies a plant written independently of plant_fmu/
 (tests/foreign_plant.py: the rigid body of eq. (1) with paper_x's rotors, faults and
-disturbances, notes/PHYSICAL.md)."""
+disturbances, docs/FLIGHT.md)."""
 from __future__ import annotations
 
 import math
@@ -82,7 +82,7 @@ def flight_run(controller_fmu):
 
 @pytest.mark.fmu
 def test_flight_profile_flies_the_foreign_plant(flight_run):
-    """Requirement (issue 8, notes/PHYSICAL.md): no divergence, and after 12 s
+    """Requirement (issue 8, docs/FLIGHT.md): no divergence, and after 12 s
     |roll/pitch - reference| < 0.05 rad and |yaw error| < 0.05 rad."""
     m = flight_run
     assert m.diverged_at is None, m.summary()

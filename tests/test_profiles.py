@@ -49,7 +49,7 @@ def test_unknown_profile_is_refused_naming_the_valid_ones():
 
 def test_physical_scenario_magnitudes_follow_from_the_vehicle():
     """The authority table, recomputed from paper_x.ssv and the rotor effectiveness; then the
-    bias is 20 % and the disturbance 10 % of it (docs/DEPARTURES.md, "The physical scenario")."""
+    bias is 20 % and the disturbance 10 % of it (docs/FLIGHT.md, "The physical scenario")."""
     v = vehicles.load("paper_x")
     m, g, a, f_max, k_m = v["m"], v["g"], v["a"], v["f_max"], v["k_m"]
     headroom = P.ROTOR_EFFECTIVENESS * f_max - m * g / 4  # N per rotor, up, at hover

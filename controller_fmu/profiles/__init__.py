@@ -2,7 +2,7 @@
 
 - paper.ssv: every controller FMU parameter at its default, the paper's Sect. 5 gains (the
   flight-profile mechanisms off);
-- flight.ssv: the flight profile for the physical vehicle paper_x (notes/PHYSICAL.md, issue 8);
+- flight.ssv: the flight profile for the physical vehicle paper_x (docs/FLIGHT.md, issue 8);
   only the values that differ from the defaults, each with its reason (docs/evidence/flight/).
 
 load(name) gives the FMU start values of a profile: {variable name: value}. Infinite limits are

@@ -8,7 +8,7 @@
   the paper's h = 5 ms.
 
 The physical scenario keeps Sect. 5's reference, initial state and fault timing and scales the
-magnitudes to what the vehicle can do (the derivation is in docs/DEPARTURES.md, "The physical
+magnitudes to what the vehicle can do (the derivation is in docs/FLIGHT.md, "The physical
 scenario"): every rotor at 0.8 effectiveness from t = 0 (the paper's rho_i = 0.8 from t = 0, moved
 from the channels to the rotors), the paper's bias waveforms at 20 % of each channel's authority,
 and Table 1's disturbance waveforms at 10 % of it.
