@@ -122,3 +122,28 @@ def test_simulate_runs_both_profiles_side_by_side(fmu_dir, tmp_path, capsys):
     assert paper["time"]["channels"]["z"]["transmissions"] == 500
     for folder in (out, out / "flight"):
         assert sorted(p.name for p in folder.glob("*.csv")) == ["result.csv", "result_time_triggered.csv"]
+
+
+@pytest.mark.fmu
+def test_export_ssp_embeds_the_flight_profile(fmu_dir, tmp_path, capsys):
+    """`export-ssp --profile flight`: the archive's parameter sets are the flight profile's start
+    values, and libcosim runs the rotor plant from them."""
+    import zipfile
+    import xml.etree.ElementTree as ET
+
+    from orchestration.cli import main
+    from orchestration.interop.ssp import NS, run_libcosim_ssp
+
+    path = tmp_path / "flight.ssp"
+    assert main(["--fmu-dir", str(fmu_dir), "export-ssp", "--profile", "flight", "-o", str(path)]) == 0
+    root = ET.fromstring(zipfile.ZipFile(path).read("SystemStructure.ssd"))
+    values = {}
+    for comp in root.iter(f"{{{NS['ssd']}}}Component"):
+        for p in comp.iter(f"{{{NS['ssv']}}}Parameter"):
+            values[comp.get("name"), p.get("name")] = next(iter(p)).get("value")
+    assert values["plant", "actuation"] == "rotors" and values["plant", "rho_r_1"] == "0.8"
+    assert values["controller", "f_max"] == "8.55" and values["controller", "beta_form"] == "linear"
+    algo = root.find(".//{http://opensimulationplatform.com/SSP/OSPAnnotations}FixedStepAlgorithm")
+    assert float(algo.get("baseStepSize")) == 0.005
+    res = run_libcosim_ssp(path, t_stop=0.05, h=0.005)
+    assert len(res) >= 10 and abs(float(res["plant.z"][-1]) - 1.0) < 0.05

@@ -481,18 +481,23 @@ def register(subparsers) -> None:
     # the global `quadfmu --fmu-dir DIR export-ssp` works too: SUPPRESS keeps this one from resetting it
     p.add_argument("--fmu-dir", default=argparse.SUPPRESS,
                    help="folder of the FMUs, built there when missing (default: the global --fmu-dir, fmus)")
+    p.add_argument("--profile", choices=("paper", "flight"), default="paper",
+                   help="whose start values the archive embeds: the paper's profile (default) or the flight "
+                        "profile on the physical vehicle (orchestration/study/profiles.py)")
     p.add_argument("--stop-time", type=float, default=20.0, help="DefaultExperiment stopTime in s (default %(default)s)")
-    p.add_argument("--step", type=float, default=0.001, help="fixed step in s (OSP annotation; default %(default)s)")
+    p.add_argument("--step", type=float, default=None,
+                   help="fixed step in s (OSP annotation; default: the profile's, 0.001 paper, 0.005 flight)")
     p.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="parameter override, e.g. --set controller.mu_1=0.3 (repeatable)")
     p.set_defaults(func=_cmd_export_ssp)
 
 
 def _cmd_export_ssp(args) -> int:
+    from ..study.profiles import scenario
     from ..study.scenario import parse_overrides
 
     plant, controller = parse_overrides(args.set)
-    path = export_ssp(args.output, fmu_dir=args.fmu_dir, t_stop=args.stop_time, h=args.step,
-                      scenario=Scenario(plant=plant, controller=controller))
+    sc = scenario(args.profile, h=args.step, plant=plant, controller=controller)
+    path = export_ssp(args.output, fmu_dir=args.fmu_dir, t_stop=args.stop_time, h=sc.h, scenario=sc)
     print(f"wrote {path}")
     return 0
