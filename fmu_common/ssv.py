@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 import xml.etree.ElementTree as ET
+from pathlib import Path
 from typing import Mapping, Optional, Union
 
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
@@ -119,3 +120,29 @@ def sources(path: Union[str, os.PathLike]) -> dict[str, str]:
             if a.get("type") == SOURCE_ANNOTATION and a.text:
                 out[p.get("name")] = a.text.strip()
     return out
+
+
+class Folder:
+    """The .ssv files of one folder, by name (the controller's profiles, the plant's vehicles)."""
+
+    def __init__(self, folder: Union[str, os.PathLike], kind: str):
+        self.folder, self.kind = Path(folder), kind
+
+    def names(self) -> tuple[str, ...]:
+        """The sets shipped in the folder, sorted."""
+        return tuple(sorted(p.stem for p in self.folder.glob("*.ssv")))
+
+    def path(self, name: str) -> Path:
+        """The file of set `name`; ValueError naming the valid names if there is none."""
+        valid = self.names()
+        if name not in valid:
+            raise ValueError(f"{self.kind} {name!r} is not one of {', '.join(valid)}")
+        return self.folder / f"{name}.ssv"
+
+    def load(self, name: str) -> dict[str, Value]:
+        """FMU start values of set `name`: {variable name: value}."""
+        return read(self.path(name))
+
+    def sources(self, name: str) -> dict[str, str]:
+        """Where each value of set `name` comes from."""
+        return sources(self.path(name))

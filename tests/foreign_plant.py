@@ -253,6 +253,21 @@ def fly_core(params, *, h: float = 0.005, t_end: float = 20.0, vehicle: Vehicle 
     return m
 
 
+def set_start_values(fmu, variables: dict, start_values: dict) -> None:
+    """Set start values by name on an fmpy FMU2Slave in initialization mode, each with its FMI
+    type (variables: name -> fmpy ScalarVariable; a KeyError names an unknown parameter)."""
+    for name, value in start_values.items():
+        v = variables[name]
+        if v.type == "Real":
+            fmu.setReal([v.valueReference], [float(value)])
+        elif v.type == "Integer":
+            fmu.setInteger([v.valueReference], [int(value)])
+        elif v.type == "Boolean":
+            fmu.setBoolean([v.valueReference], [bool(value)])
+        else:
+            fmu.setString([v.valueReference], [str(value)])
+
+
 def fly_fmu(fmu_path: str, start_values: dict, *, h: float = 0.005, t_end: float = 20.0,
             vehicle: Vehicle = Vehicle(), eta0=None) -> Metrics:
     """Closed loop with the real controller FMU through fmpy (FMU2Slave); start_values by name."""
@@ -271,16 +286,7 @@ def fly_fmu(fmu_path: str, start_values: dict, *, h: float = 0.005, t_end: float
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
-        for name, value in start_values.items():
-            v = vr[name]  # KeyError names an unknown parameter
-            if v.type == "Real":
-                fmu.setReal([v.valueReference], [float(value)])
-            elif v.type == "Integer":
-                fmu.setInteger([v.valueReference], [int(value)])
-            elif v.type == "Boolean":
-                fmu.setBoolean([v.valueReference], [bool(value)])
-            else:
-                fmu.setString([v.valueReference], [str(value)])
+        set_start_values(fmu, vr, start_values)
         fmu.exitInitializationMode()
         meas = [vr[n].valueReference for n in CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)
                 + ("psi_d", "z_d", "x_d", "y_d", "psi_d_dot", "z_d_dot", "x_d_dot", "y_d_dot")]

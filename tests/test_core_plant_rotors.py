@@ -382,8 +382,8 @@ def test_plain_python_and_numba_rotor_kernels_agree():
 
 # ----------------------------------------------------------------------------- vehicles
 def test_vehicle_names_and_unknown_name():
-    assert vehicles.names() == ["paper_x", "x500"]
-    with pytest.raises(ValueError, match=r"vehicle 'x600' is unknown; valid vehicles: paper_x, x500"):
+    assert vehicles.names() == ("paper_x", "x500")
+    with pytest.raises(ValueError, match=r"vehicle 'x600' is not one of paper_x, x500"):
         vehicles.load("x600")
 
 

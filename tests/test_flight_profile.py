@@ -121,11 +121,7 @@ def test_flight_profile_fmu_state_round_trip(controller_fmu):
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
-        for name, value in profiles.load("flight").items():
-            v = vr[name]
-            {"Real": lambda r, x: fmu.setReal(r, [float(x)]), "Integer": lambda r, x: fmu.setInteger(r, [int(x)]),
-             "Boolean": lambda r, x: fmu.setBoolean(r, [bool(x)]),
-             "String": lambda r, x: fmu.setString(r, [str(x)])}[v.type]([v.valueReference], value)
+        fp.set_start_values(fmu, vr, profiles.load("flight"))
         fmu.exitInitializationMode()
         meas = [vr[n].valueReference for n in fp.CHANNELS + tuple(f"{c}_dot" for c in fp.CHANNELS)
                 + ("psi_d", "z_d", "x_d", "y_d", "psi_d_dot", "z_d_dot", "x_d_dot", "y_d_dot")]

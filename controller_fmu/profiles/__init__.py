@@ -17,19 +17,5 @@ from fmu_common import ssv
 HERE = Path(__file__).resolve().parent
 
 
-def names() -> tuple[str, ...]:
-    """The profiles shipped here, sorted."""
-    return tuple(sorted(p.stem for p in HERE.glob("*.ssv")))
-
-
-def path(name: str) -> Path:
-    """The .ssv file of profile `name`; ValueError listing the valid names if there is none."""
-    valid = names()
-    if name not in valid:
-        raise ValueError(f"controller profile {name!r} is not one of {', '.join(valid)}")
-    return HERE / f"{name}.ssv"
-
-
-def load(name: str) -> dict:
-    """The FMU start values of profile `name` (variable name -> float, int, bool or str)."""
-    return ssv.read(path(name))
+_SETS = ssv.Folder(HERE, "controller profile")
+names, path, load, sources = _SETS.names, _SETS.path, _SETS.load, _SETS.sources
