@@ -147,3 +147,18 @@ def test_export_ssp_embeds_the_flight_profile(fmu_dir, tmp_path, capsys):
     assert float(algo.get("baseStepSize")) == 0.005
     res = run_libcosim_ssp(path, t_stop=0.05, h=0.005)
     assert len(res) >= 10 and abs(float(res["plant.z"][-1]) - 1.0) < 0.05
+
+
+@pytest.mark.fmu
+def test_only_the_rotor_plant_reports_mixer_saturation(fmu_dir, tmp_path, capsys):
+    from orchestration.cli import main
+
+    out = tmp_path / "out"
+    assert main(["--fmu-dir", str(fmu_dir), "simulate", "--stop-time", "3", "--trigger", "time", "--no-plots",
+                 "-o", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    paper_table, flight_table = printed.split("the flight profile on the physical vehicle")
+    assert "mixer saturated" not in paper_table and "mixer saturated after 2 s: time-triggered" in flight_table
+    assert json.loads((out / "summary.json").read_text())["time"]["mixer_saturated_after_2s"] is None
+    flight = json.loads((out / "flight" / "summary.json").read_text())["time"]["mixer_saturated_after_2s"]
+    assert 0.0 <= flight <= 1.0

@@ -203,7 +203,7 @@ def _jsonable(x: Any) -> Any:
 
 
 def summary(result: np.ndarray, *, t_settle: float = 12.0,
-            extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+            extra: Mapping[str, Any] | None = None, rotors: bool = False) -> dict[str, Any]:
     """JSON-serialisable run summary: run length, step, per-channel metrics and `extra`."""
     t = np.asarray(result["time"], dtype=float)
     steps = np.diff(t)
@@ -216,7 +216,8 @@ def summary(result: np.ndarray, *, t_settle: float = 12.0,
         "step": float(np.median(steps)) if steps.size else None,
         "t_settle": float(t_settle),
         "channels": channel_metrics(result, t_settle=t_settle),
-        "mixer_saturated_after_2s": saturated_fraction(result),
+        # only a rotor plant has a mixer (the channel plant's output is 0 throughout)
+        "mixer_saturated_after_2s": saturated_fraction(result) if rotors else None,
         "extra": dict(extra) if extra else {},
     })
 
