@@ -27,6 +27,7 @@ Plain Python floats (fast enough: a 20 s run at 1 ms internal steps takes a few 
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 # Sect. 5 reference (a copy, so the plant side depends on nothing of the controller package)
@@ -268,9 +269,11 @@ def set_start_values(fmu, variables: dict, start_values: dict) -> None:
             fmu.setString([v.valueReference], [str(value)])
 
 
-def fly_fmu(fmu_path: str, start_values: dict, *, h: float = 0.005, t_end: float = 20.0,
-            vehicle: Vehicle = Vehicle(), eta0=None) -> Metrics:
-    """Closed loop with the real controller FMU through fmpy (FMU2Slave); start_values by name."""
+@contextmanager
+def controller(fmu_path: str, start_values: dict):
+    """The controller FMU through fmpy (FMU2Slave), initialized with start_values by name:
+    yields (the instance, its variables by name); terminated after a clean exit, then freed and
+    its folder removed."""
     import shutil
     import tempfile
 
@@ -288,6 +291,17 @@ def fly_fmu(fmu_path: str, start_values: dict, *, h: float = 0.005, t_end: float
         fmu.enterInitializationMode()
         set_start_values(fmu, vr, start_values)
         fmu.exitInitializationMode()
+        yield fmu, vr
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+        shutil.rmtree(unzip, ignore_errors=True)
+
+
+def fly_fmu(fmu_path: str, start_values: dict, *, h: float = 0.005, t_end: float = 20.0,
+            vehicle: Vehicle = Vehicle(), eta0=None) -> Metrics:
+    """Closed loop with the real controller FMU through fmpy (FMU2Slave); start_values by name."""
+    with controller(fmu_path, start_values) as (fmu, vr):
         meas = [vr[n].valueReference for n in CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)
                 + ("psi_d", "z_d", "x_d", "y_d", "psi_d_dot", "z_d_dot", "x_d_dot", "y_d_dot")]
         outs = [vr[n].valueReference for n in ("tau_T", "tau_phi", "tau_theta", "tau_psi", "phi_d", "theta_d")]
@@ -305,8 +319,4 @@ def fly_fmu(fmu_path: str, start_values: dict, *, h: float = 0.005, t_end: float
         n_tx = fmu.getInteger([vr[f"n_tx_{i}"].valueReference for i in range(1, 7)])
         ev = fmu.getBoolean([vr[f"event_{i}"].valueReference for i in range(1, 7)])
         m.transmissions = tuple(int(n) - int(e) for n, e in zip(n_tx, ev))
-        fmu.terminate()
-    finally:
-        fmu.freeInstance()
-        shutil.rmtree(unzip, ignore_errors=True)
     return m

@@ -106,23 +106,7 @@ def test_flight_profile_meets_position_and_saturation_targets(flight_run):
 def test_flight_profile_fmu_state_round_trip(controller_fmu):
     """fmi2GetFMUstate / fmi2SetFMUstate with the flight profile mid-way through the shaped start
     (its constants are part of the state): the replay after the restore gives the same commands."""
-    import shutil
-    import tempfile
-
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    md = read_model_description(controller_fmu)
-    vr = {v.name: v for v in md.modelVariables}
-    unzip = extract(controller_fmu, tempfile.mkdtemp(prefix="flight_state_"))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="controller")
-    try:
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        fmu.enterInitializationMode()
-        fp.set_start_values(fmu, vr, profiles.load("flight"))
-        fmu.exitInitializationMode()
+    with fp.controller(controller_fmu, profiles.load("flight")) as (fmu, vr):
         meas = [vr[n].valueReference for n in fp.CHANNELS + tuple(f"{c}_dot" for c in fp.CHANNELS)
                 + ("psi_d", "z_d", "x_d", "y_d", "psi_d_dot", "z_d_dot", "x_d_dot", "y_d_dot")]
         outs = [vr[n].valueReference for n in ("tau_T", "tau_phi", "tau_theta", "tau_psi", "phi_d", "theta_d")]
@@ -146,7 +130,3 @@ def test_flight_profile_fmu_state_round_trip(controller_fmu):
         again = run(200, 100)
         fmu.freeFMUstate(state)
         assert first == again
-        fmu.terminate()
-    finally:
-        fmu.freeInstance()
-        shutil.rmtree(unzip, ignore_errors=True)
