@@ -164,9 +164,8 @@ def _has_rotors(sc: Scenario) -> bool:
 
 def _table(results, sc: Scenario) -> str:
     """Transmissions per channel (ours and Table 2) and tracking error after convergence."""
-    from .study.results import channel_metrics, saturated_fraction
-
     from .study.profiles import profile
+    from .study.results import channel_metrics, saturated_fraction
 
     t_settle = settle_window(sc.t_stop)
     lines = [f"{profile(sc.profile).title}: {sc.t_stop:g} s at h = {sc.h * 1e3:g} ms "
