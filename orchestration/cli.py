@@ -136,7 +136,7 @@ def _simulate(args, base: Scenario, out_dir: Path) -> tuple[int, str]:
     for mode, (res, wall, name) in results.items():
         # the last row is the sample at t_stop, whose control is never applied: counts and
         # metrics cover the samples of [0, t_stop), as Table 2's 4000 = 20 s / 5 ms
-        report[mode] = summary(res[:-1], t_settle=t_settle, rotors=_has_rotors(base),
+        report[mode] = summary(res[:-1], t_settle=t_settle, rotors=base.has_rotors,
                                extra={"wall_time_s": round(wall, 3), "csv": name})
     if failed:
         report["failed"] = failed
@@ -158,10 +158,6 @@ def _simulate(args, base: Scenario, out_dir: Path) -> tuple[int, str]:
     return 0, table
 
 
-def _has_rotors(sc: Scenario) -> bool:
-    return sc.plant_parameters().get("actuation") == "rotors"
-
-
 def _table(results, sc: Scenario) -> str:
     """Transmissions per channel (ours and Table 2) and tracking error after convergence."""
     from .study.profiles import profile
@@ -180,7 +176,7 @@ def _table(results, sc: Scenario) -> str:
     for mode, met in metrics.items():
         lines.append(f"{'max |error|, ' + mode + '-trig.':28s}" + "".join(f"{met[c]['max_abs_after']:9.4f}" for c in CHANNELS))
     lines.append("(errors in rad for phi, theta, psi and m for z, x, y)")
-    sat = {m: saturated_fraction(r[0][:-1]) for m, r in results.items()} if _has_rotors(sc) else {}
+    sat = {m: saturated_fraction(r[0][:-1]) for m, r in results.items()} if sc.has_rotors else {}
     if any(v is not None for v in sat.values()):
         lines.append("mixer saturated after 2 s: " + ", ".join(
             f"{m}-triggered {100 * v:.1f} %" for m, v in sat.items() if v is not None))

@@ -11,7 +11,6 @@ their staleness, the start time and the failure flag, plus every parameter and i
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from operator import attrgetter
 
@@ -106,14 +105,6 @@ _B_NAMES = tuple(f"b_{i}" for i in range(1, len(CHANNELS) + 1))
 # fmi2GetReal of these picks from one list made per step (fmu_common/variables.py, FastRealAccess)
 REAL_BLOCK = {n: i for i, n in enumerate(STATE_NAMES + _B_NAMES)}
 
-def _finite_start(var: Var) -> Var:
-    """An infinite start (t_stuck: never) as the 1e300 that stands for it in the XML (collect()
-    reads 1e300 back as inf)."""
-    if var.type == "Real" and isinstance(var.start, float) and math.isinf(var.start):
-        return dataclasses.replace(var, start=math.copysign(1e300, var.start))
-    return var
-
-
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
 
@@ -121,7 +112,7 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
     """Quadrotor with actuator faults (loss of effectiveness, bias) and disturbances, eqs. (1)-(3)."""
 
     description = "Quadrotor UAV with actuator faults and disturbances, eqs. (1)-(3) of Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control (IJFS 2022)"
-    VARIABLES = [_finite_start(v) for v in parameter_vars(PlantParameters(), PARAMETER_DOCS)] + INPUTS + OUTPUTS
+    VARIABLES = parameter_vars(PlantParameters(), PARAMETER_DOCS) + INPUTS + OUTPUTS
     STATE_KIND = "quadfmu.QuadrotorPlant"
     REAL_BLOCK = REAL_BLOCK
 

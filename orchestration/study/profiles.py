@@ -91,6 +91,8 @@ def scenario(name: str, *, t_stop: float = STOP_TIME, h: Optional[float] = None,
     """The Scenario of profile `name`; plant/controller override its start values by name."""
     p = profile(name)
     h = p.h if h is None else h
+    # paper.ssv is every default written out: nothing to override (and the paper's Scenario stays
+    # the one the reproduction and its evidence were made with)
     ctrl = {} if p.controller_profile == "paper" else controller_profiles.load(p.controller_profile)
     return Scenario(t_stop=t_stop, h=h, plant={**plant_start_values(p, h), **(plant or {})},
                     controller={**ctrl, **(controller or {})}, coupling=coupling, profile=p.name)

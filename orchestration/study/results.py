@@ -23,7 +23,7 @@ CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
 # Paper's Table 2: transmissions per channel of the event-triggered controller.
 PAPER_TABLE2 = (712, 1636, 367, 271, 246, 260)
 
-# The rotor plant's 0/1 output: the mixer clipped a rotor thrust during the step (plant_fmu).
+# The rotor plant's 0/1 output: the mixer cut the command or a rotor is at 0 or f_max (plant_fmu).
 SATURATION = "plant.mixer_saturated"
 SATURATION_FROM = 2.0  # s, issue 8's target: saturated less than 5 % of the time after 2 s
 
@@ -172,8 +172,8 @@ def channel_metrics(result: np.ndarray, *, t_settle: float = 12.0) -> dict[str, 
 
 
 def saturated_fraction(result: np.ndarray, *, t_from: float = SATURATION_FROM) -> float | None:
-    """Fraction of the samples with t >= t_from at which the mixer clipped (None when the
-    result has no SATURATION column: the channel plant has no mixer)."""
+    """Fraction of the samples with t >= t_from at which the mixer was saturated (None when the
+    result has no SATURATION column)."""
     if SATURATION not in (result.dtype.names or ()):
         return None
     t = np.asarray(result["time"], dtype=float)

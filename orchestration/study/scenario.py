@@ -75,6 +75,11 @@ class Scenario:
     def plant_parameters(self) -> dict:
         return {"form": PLANT_FORM, **self.plant}
 
+    @property
+    def has_rotors(self) -> bool:
+        """The plant runs its rotor mixer (only then is plant.mixer_saturated a measurement)."""
+        return self.plant_parameters().get("actuation") == "rotors"
+
 
 def run_closed_loop(scenario: Optional[Scenario] = None, *, fmu_dir: Path | str = "fmus",
                     progress: Optional[Callable[[int, int], None]] = None, build_missing: bool = True,

@@ -49,15 +49,14 @@ def run_one(base: Scenario, offset: Sequence[float], fmu_dir: str, t_settle: flo
     for i in range(6):
         plant[f"eta0_{i + 1}"] = plant.get(f"eta0_{i + 1}", eta0[i]) + float(offset[i])
     sc = replace(base, plant=plant)
-    rotors = base.plant_parameters().get("actuation") == "rotors"
-    record = RECORD + ([SATURATION] if rotors else [])  # only a rotor plant has a mixer
+    record = RECORD + ([SATURATION] if base.has_rotors else [])  # only a rotor plant has a mixer
     try:
         res = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False, record=record)
     except SimulationError as e:
         return {"ok": False, "time": float(e.time), "why": str(e).splitlines()[0]}
     # the last row is sampled but never held over a step, as in the simulate table
     return {"ok": True, "channels": channel_metrics(res[:-1], t_settle=t_settle),
-            "saturated": saturated_fraction(res[:-1]) if rotors else None}
+            "saturated": saturated_fraction(res[:-1])}
 
 
 def _stats(values: list[float]) -> dict[str, float] | None:
