@@ -78,6 +78,7 @@ PARAMETER_DOCS = {
     "n_sub": (None, "internal RK4 sub-steps per communication step"),
     # flight profile (issue 8); each default switches its mechanism off (controller_fmu/README.md)
     "beta_form": (None, "intermediate law: 'tanh' (eq. 15) or 'linear' (-(1+mu)(alpha2 + s1 tanh(zeta2 s1/kappa)))"),
+    "mu_base": (None, "what the relative threshold mu multiplies: 'u_a' (eq. 16) or 'feedback' (u_a less the observer's feed-forward)"),
     "Gamma_max": ("1", "projection bound of Gamma_hat, eq. (14) (inf: none)"),
     "f_max": ("N", "per-rotor thrust limit of the actuator-aware saturation, commanded units (0: off)"),
     "k_m": ("m", "rotor yaw moment per newton of thrust, for the saturation's mixer"),

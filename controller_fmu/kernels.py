@@ -22,8 +22,8 @@ import math
 
 from fmu_common.accel import entry, helper, types
 
-from .parameters import (ATTITUDE_REFERENCE_SOURCES, BETA_FORMS, ROTOR_LAYOUTS, SCHEMES, TRIGGER_MODES,
-                         ControllerParameters)
+from .parameters import (ATTITUDE_REFERENCE_SOURCES, BETA_FORMS, MU_BASES, ROTOR_LAYOUTS, SCHEMES,
+                         TRIGGER_MODES, ControllerParameters)
 
 # --- continuous state X: filter (eps1 = alpha1c, eps2 = alpha1c_dot), error compensation z,
 # estimates Lambda_hat (6) and Gamma_hat (3), the phi_d/theta_d differentiator (w1, w2); flight
@@ -45,9 +45,10 @@ O_S, O_TAU = 60, 63
 # flight profile: u_sat (6, what the saturation and the limits let through, per channel), the
 # actuator commands (tau_T, tau_phi, tau_theta, tau_psi) and phi_d, theta_d before the filter
 # and the clip of beta by u_max (clipped - unclipped, 6); the input the disturbance observer
-# takes as applied (6: the sent torques, and the forces of the sent tau_T at the measured attitude)
-O_USAT, O_CMD, O_RAW, O_BCLIP, O_UAPP = 64, 70, 74, 76, 82
-N_OUT = 88
+# takes as applied (6: the sent torques, and the forces of the sent tau_T at the measured attitude);
+# the observer's feed-forward in beta (6, 0 without an observer)
+O_USAT, O_CMD, O_RAW, O_BCLIP, O_UAPP, O_FF = 64, 70, 74, 76, 82, 88
+N_OUT = 94
 
 # --- sample tuple: eta (6), eta_dot (6), ref = (psi_d, z_d, x_d, y_d), ref_dot (4)
 S_ETA, S_ETADOT, S_REF, S_REFDOT = 0, 6, 12, 16
@@ -61,13 +62,14 @@ _VECTORS = ("R", "L1", "L2", "p1", "p2", "q1", "q2", "r1", "r2", "k1", "l1", "mu
 _SC = 6 * len(_VECTORS)
 (_N, _MG, _FLOOR, _TILT, _RD, _L1D, _L2D, _WIDTH, _SCHEME, _TRIGGER, _ATTSRC, _NSUB, _NC) = range(_SC, _SC + 13)
 # flight profile: scalars, then the rotor geometry (x_j, y_j, spin_j of the four rotors)
-(_BFORM, _GMAX, _FMAX, _KM, _ARM, _AW, _WND, _RATED, _TRAMP, _TKEEP, _ACCD, _DTAU) = range(_SC + 13, _SC + 25)
-_ROTX, _ROTY, _SPIN = _SC + 25, _SC + 29, _SC + 33
-_CENTERS = _SC + 37  # the fuzzy centres follow
+(_BFORM, _GMAX, _FMAX, _KM, _ARM, _AW, _WND, _RATED, _TRAMP, _TKEEP, _ACCD, _DTAU, _MUBASE) = range(_SC + 13, _SC + 26)
+_ROTX, _ROTY, _SPIN = _SC + 26, _SC + 30, _SC + 34
+_CENTERS = _SC + 38  # the fuzzy centres follow
 FTCFB, CFB, DSC = (float(SCHEMES.index(s)) for s in ("FTCFB", "CFB", "DSC"))
 TIME_TRIGGERED = float(TRIGGER_MODES.index("time"))
 TRANSMITTED = float(ATTITUDE_REFERENCE_SOURCES.index("transmitted"))
 LINEAR = float(BETA_FORMS.index("linear"))
+FEEDBACK = float(MU_BASES.index("feedback"))
 
 
 def pack_parameters(p: ControllerParameters) -> list[float]:
@@ -87,7 +89,7 @@ def pack_parameters(p: ControllerParameters) -> list[float]:
           float(ATTITUDE_REFERENCE_SOURCES.index(p.attitude_reference)), float(p.n_sub),
           float(len(p.fuzzy_centers))]
     P += [float(BETA_FORMS.index(p.beta_form)), p.Gamma_max, p.f_max, p.k_m, p.a, p.aw_gain, p.wn_d, p.rate_d,
-          p.t_ramp, p.thrust_keep, p.accel_d, p.dob_tau]
+          p.t_ramp, p.thrust_keep, p.accel_d, p.dob_tau, float(MU_BASES.index(p.mu_base))]
     # rotor j at 45 + 90 j deg ("x") or 90 j deg ("plus") from the body x axis, spins alternating
     first = {"x": 45.0, "plus": 0.0}[p.rotor_layout]
     ROTOR_LAYOUTS.index(p.rotor_layout)  # the table above covers every layout
@@ -129,7 +131,15 @@ def first_order_filter_dot(eps1, alpha1, R):
 @helper
 def fires(beta, u_a, mu, s2):
     """Trigger condition (16)/(27): |beta - u_a| >= mu*|u_a| + s2."""
-    return abs(beta - u_a) >= mu * abs(u_a) + s2
+    return fires_on(beta, u_a, u_a, mu, s2)
+
+
+@helper
+def fires_on(beta, u_a, base, mu, s2):
+    """The trigger condition with the relative threshold on base: |beta - u_a| >= mu*|base| + s2
+    (base = u_a: eqs. (16)/(27); the flight profile's mu_base = "feedback": u_a less the
+    observer's feed-forward)."""
+    return abs(beta - u_a) >= mu * abs(base) + s2
 
 
 @helper
@@ -318,8 +328,10 @@ def laws(P, X, i, eta_i, eta_dot_i, eta_d, eta_d_dot, S, fuzzy, ob):
     else:
         beta = -(1.0 + mu) * (alpha2 * math.tanh(zeta2 * alpha2 / kappa) + s1 * math.tanh(zeta2 * s1 / kappa))
     wo = P[_DOB + i]
+    ob[O_FF + i] = 0.0
     if wo > 0.0:  # disturbance feed-forward: cancels the estimate of d in the model g rho_c u + d
-        beta = beta - dob_estimate(P, X, i, eta_dot_i) / P[_GRHO + i]
+        ob[O_FF + i] = -dob_estimate(P, X, i, eta_dot_i) / P[_GRHO + i]
+        beta = beta + ob[O_FF + i]
     ob[O_BCLIP + i] = 0.0
     umax = P[_UMAX + i]
     if umax > 0.0:  # the law within the channel's authority, before the trigger sees it
@@ -331,9 +343,15 @@ def laws(P, X, i, eta_i, eta_dot_i, eta_d, eta_d_dot, S, fuzzy, ob):
 
 @helper
 def trigger(P, i, u_a, always, ob, ev):
-    """Event of channel i (16)/(27) and the held input after it."""
+    """Event of channel i (16)/(27) and the held input after it. With mu_base = "feedback" the
+    relative threshold counts only the feedback share of the held input, u_a less the observer's
+    feed-forward: that share is what the (1 + mu) of eq. (15) inflates, and a feed-forward that
+    carries a bias or a loss of effectiveness would otherwise widen the band around it."""
     beta = ob[O_BETA + i]
-    fire = always or fires(beta, u_a[i], P[_MU + i], P[_S2 + i])
+    base = u_a[i]
+    if P[_MUBASE] == FEEDBACK:
+        base = u_a[i] - ob[O_FF + i]
+    fire = always or fires_on(beta, u_a[i], base, P[_MU + i], P[_S2 + i])
     ev[i] = fire
     ob[O_UA + i] = beta if fire else u_a[i]
 

@@ -17,6 +17,7 @@ SCHEMES = ("FTCFB", "CFB", "DSC")
 TRIGGER_MODES = ("event", "time")
 ATTITUDE_REFERENCE_SOURCES = ("transmitted", "intermediate")
 BETA_FORMS = ("tanh", "linear")
+MU_BASES = ("u_a", "feedback")
 ROTOR_LAYOUTS = ("x", "plus")
 
 
@@ -96,6 +97,10 @@ class ControllerParameters:
     # bias is only rejected with a standing error; "linear" is beta = -(1+mu)(alpha2 +
     # s1 tanh(zeta2 s1/kappa)), so the estimate g_i Lambda_hat_i in alpha2 acts on u directly
     beta_form: str = "tanh"
+    # what the trigger's relative threshold mu multiplies: "u_a" is eqs. (16)/(27), mu*|u_a|;
+    # "feedback" is mu*|u_a - u_ff|, u_ff the disturbance observer's current feed-forward in beta
+    # (the share that eq. (15)'s (1 + mu) does not inflate); the same as "u_a" without an observer
+    mu_base: str = "u_a"
     # projection bound of Gamma_hat (eq. 14): Gamma_hat stays in [0, Gamma_max]; inf: eq. (14)
     Gamma_max: float = math.inf  # 1
     # actuator-aware saturation: per-rotor thrust limit of the commanded thrusts (the controller's
@@ -195,6 +200,7 @@ def validate(c: ControllerParameters) -> None:
            str(ATTITUDE_REFERENCE_SOURCES))
     _check("n_sub", c.n_sub, isinstance(c.n_sub, int) and c.n_sub >= 1, "integers >= 1")
     _check("beta_form", c.beta_form, c.beta_form in BETA_FORMS, str(BETA_FORMS))
+    _check("mu_base", c.mu_base, c.mu_base in MU_BASES, str(MU_BASES))
     _check("Gamma_max", c.Gamma_max, c.Gamma_max > 0, "(0, inf]")
     _check("f_max", c.f_max, math.isfinite(c.f_max) and c.f_max >= 0, "[0, inf) (0: off)")
     _check("k_m", c.k_m, math.isfinite(c.k_m) and c.k_m > 0, "(0, inf)")

@@ -36,10 +36,11 @@ def _run(p: ControllerParameters, n: int = 400, h: float = 0.005, eta=ETA0, eta_
                                  {"aw_gain": 0.0}, {"wn_d": 0.0}, {"rate_d": math.inf}, {"t_ramp": 0.0},
                                  {"accel_d": math.inf}, {"u_max": (0.0,) * 6},
                                  {"k_m": 0.03, "rotor_layout": "plus", "thrust_keep": 0.5},
-                                 {"dob_wn": (0.0,) * 6, "dob_lead": (0.3,) * 6, "dob_tau": 0.02}])
+                                 {"dob_wn": (0.0,) * 6, "dob_lead": (0.3,) * 6, "dob_tau": 0.02},
+                                 {"mu_base": "feedback"}])
 def test_mechanism_off_is_the_paper_profile(off):
     """Each mechanism at its OFF value (and k_m, rotor_layout, thrust_keep, which act only with f_max > 0;
-    dob_lead, dob_tau, which act only with dob_wn > 0)
+    dob_lead, dob_tau and mu_base, which act only with dob_wn > 0)
     gives outputs and states identical, bit for bit, to the defaults."""
     a = _run(ControllerParameters(), n=200)[1]
     b = _run(ControllerParameters(**off), n=200)[1]
@@ -176,7 +177,7 @@ def test_shaped_start_is_continuous_and_joins_the_reference():
                                         ("thrust_keep", 1.5), ("u_max", (1.0, 1.0, -1.0, 1.0, 1.0, 1.0)),
                                         ("u_max", (math.nan,) * 6), ("dob_wn", (-1.0,) * 6),
                                         ("dob_wn", (math.inf,) * 6), ("dob_lead", (0.0, -0.1, 0, 0, 0, 0)),
-                                        ("dob_tau", -0.01), ("dob_tau", math.inf)])
+                                        ("dob_tau", -0.01), ("dob_tau", math.inf), ("mu_base", "beta")])
 def test_new_parameters_validated(name, value):
     """Bad values are a ValueError naming the parameter, the value and the valid range."""
     with pytest.raises(ValueError, match=rf"{name}(_\d)? = .* is outside the valid range"):
@@ -244,3 +245,52 @@ def test_dob_actuator_lag_model():
         t, _, ez = _fly_z(ControllerParameters(dob_tau=dob_tau, **base), d, t_end=6.0, tau=0.02)
         errs[dob_tau] = np.abs(ez[t >= 3.0]).max()
     assert errs[0.02] < 0.5 * errs[0.0]
+
+
+_dob_estimate = python_function(K.dob_estimate)
+
+
+@pytest.mark.parametrize("mu_base", ["u_a", "feedback"])
+def test_mu_base_is_the_trigger_condition(mu_base):
+    """Open loop with an observer on every channel: each sample's events are exactly
+    |beta - u_a| >= mu |base| + s2 with the u_a held before it, base = u_a (eq. 16) or
+    u_a - u_ff (u_ff = -d_hat/(g rho_c), the observer's feed-forward); the two bases decide
+    differently at some sample (the feed-forward is not negligible here)."""
+    p = ControllerParameters(dob_wn=(20.0, 20.0, 5.0, 10.0, 12.0, 12.0), beta_form="linear",
+                             mu=(0.3,) * 6, mu_base=mu_base)
+    c = Controller(p)
+    P = K.pack_parameters(p)
+    eta = (0.05, -0.05, 0.5, 0.3, 0.2, -0.2)
+    differ = 0
+    for k in range(400):
+        t = k * 0.005
+        ref, ref_dot = paper_reference(t)
+        eta_dot = (0.1 * math.sin(t), 0.0, 0.02, -0.1 * math.cos(2 * t), 0.05, 0.0)
+        held, X = np.array(c.u_a), np.array(c.X)
+        out = c.evaluate(t, eta, eta_dot, ref, ref_dot)
+        if k > 0:
+            ff = np.array([-_dob_estimate(P, X, i, eta_dot[i]) / (p.g_i[i] * p.rho_c[i]) for i in range(6)])
+            gap = np.abs(np.asarray(out.beta) - held)
+            on_ua = gap >= np.array(p.mu) * np.abs(held) + np.array(p.s2)
+            on_fb = gap >= np.array(p.mu) * np.abs(held - ff) + np.array(p.s2)
+            assert np.array_equal(out.events, on_fb if mu_base == "feedback" else on_ua), (k, out.events)
+            differ += int((on_ua != on_fb).sum())
+        c.commit(out)
+        c.advance(t, 0.005, out)
+    assert differ > 0
+
+
+def test_mu_base_feedback_keeps_the_offset_out_of_the_band():
+    """z alone against a 3 m/s^2 offset plus a 0.5 m/s^2 sinusoid, the observer feeding the
+    offset forward, event-triggered with mu_4 = 0.5: with the band relative to all of u_a the
+    held input may sit mu |u_a| (mostly the offset) away from the law; relative to the feedback
+    share only, the z error after 5 s is at most a third of it."""
+    d = lambda t: -3.0 + 0.5 * math.sin(2.0 * t)  # noqa: E731
+    err = {}
+    for base in ("u_a", "feedback"):
+        p = ControllerParameters(dob_wn=(0.0, 0.0, 0.0, 10.0, 0.0, 0.0), beta_form="linear",
+                                 mu=(0.5, 0.5, 0.5, 0.5, 0.5, 0.5), s2=(1.0, 1.0, 1.0, 0.05, 1.0, 1.0),
+                                 mu_base=base)
+        t, _, ez = _fly_z(p, d, t_end=10.0)
+        err[base] = np.abs(ez[t >= 5.0]).max()
+    assert err["feedback"] < err["u_a"] / 3

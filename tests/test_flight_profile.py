@@ -74,11 +74,12 @@ def test_fmu_and_core_fly_the_foreign_plant_alike(controller_fmu):
     assert m_fmu.transmissions == m_core.transmissions
 
 
-@pytest.fixture(scope="module")
-def flight_run(controller_fmu):
-    """20 s at h = 5 ms, event-triggered, the Sect. 5 scenario on paper_x (errors over [12, 20] s,
-    saturation over [2, 20] s, as issue 8 states the targets; about 5 s)."""
-    return fp.fly_fmu(controller_fmu, profiles.load("flight"), h=0.005, t_end=20.0)
+@pytest.fixture(scope="module", params=[0.005, 0.01], ids=["5ms", "10ms"])
+def flight_run(controller_fmu, request):
+    """20 s at h = 5 ms (the paper's step) and 10 ms, event-triggered, the Sect. 5 scenario on
+    paper_x (errors over [12, 20] s, saturation over [2, 20] s, as issue 8 states the targets;
+    about 3 s each)."""
+    return fp.fly_fmu(controller_fmu, profiles.load("flight"), h=request.param, t_end=20.0)
 
 
 @pytest.mark.fmu
@@ -95,8 +96,8 @@ def test_flight_profile_flies_the_foreign_plant(flight_run):
 def test_flight_profile_meets_position_and_saturation_targets(flight_run):
     """Requirement (issue 8): after 12 s |position error| < 0.05 m; the mixer saturated less than
     5 % of the samples after 2 s. Measured on this plant (whose own mixer counts a rotor command at
-    0 or f_max as saturated): z 0.041, x 0.022, y 0.040 m, saturated 4.7 % (docs/FLIGHT.md); the
-    saturation margin is thin, most of it is the 0.8 s after the position-bias onsets at 10 s."""
+    0 or f_max as saturated; docs/FLIGHT.md): at 5 ms z 0.029, x 0.019, y 0.039 m, saturated
+    1.9 %; at 10 ms 0.035, 0.032, 0.044 m, 3.3 % (5.3 % before mu_base = "feedback")."""
     m = flight_run
     assert all(m.err_after_12[c] < 0.05 for c in ("z", "x", "y")), m.summary()
     assert m.sat_fraction < 0.05, m.summary()

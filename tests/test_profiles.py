@@ -234,7 +234,7 @@ def test_x500_flies_through_the_fmus(fmu_dir):
     """7 s at 5 ms, event-triggered, the x500 profile on the x500 with its physical scenario:
     no divergence, errors against the (shaped) references under 0.05 rad and m, tilt under
     tilt_max, mixer saturated under 5 % after 2 s. With flight.ssv's gains (designed for paper_x's
-    23 times larger inertias; DESIGN_x500.md #1) the same run is lost."""
+    23 times larger inertias; DESIGN_x500.md #1) the run is lost (yaw, at 7.3 s since mu_base)."""
     import numpy as np
     from orchestration.fmi.master import SimulationError
     from orchestration.study.scenario import run_closed_loop
@@ -251,4 +251,4 @@ def test_x500_flies_through_the_fmus(fmu_dir):
     flight = controller_profiles.load("flight")
     flight_gains = {k: flight[k] for k in X500_GAINS}
     with pytest.raises(SimulationError, match="yaw left"):
-        run_closed_loop(P.scenario("x500", t_stop=7.0, controller=flight_gains), fmu_dir=fmu_dir, build_missing=False)
+        run_closed_loop(P.scenario("x500", t_stop=10.0, controller=flight_gains), fmu_dir=fmu_dir, build_missing=False)
