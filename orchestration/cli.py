@@ -390,7 +390,7 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="FMI version of the pair: 2.0 (NAME.fmu, default) or 3.0 (NAME_fmi3.fmu, docs/FMI3.md)")
     s.add_argument("--set", action="append", metavar="COMP.NAME=VALUE",
-                   help="FMU parameter override, e.g. --set controller.mu_1=0.3 --set plant.rho_4=0.6")
+                   help="FMU parameter override, e.g. --set controller.mu_1=0.3 --set plant.rho_4=0.6; NAME_* sets the six channels NAME_1..NAME_6")
     s.add_argument("--output", "-o", type=folder, default="results", help="output folder (default: %(default)s)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress output")

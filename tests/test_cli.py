@@ -230,6 +230,17 @@ def test_overrides_take_the_type_of_their_variable(fmu_dir):
             typed_parameters("controller", var, dict([bad]))
 
 
+def test_set_with_a_channel_wildcard():
+    """--set NAME_*=V sets the six channels, as a campaign target does; the rest as written."""
+    from orchestration.campaign.spec import _expand
+    from orchestration.study.scenario import parse_overrides
+
+    plant, controller = parse_overrides(["controller.mu_*=0.3", "controller.mu_2=0.1", "plant.rho_4=0.6"])
+    assert controller == {"mu_1": 0.3, "mu_2": 0.1, "mu_3": 0.3, "mu_4": 0.3, "mu_5": 0.3, "mu_6": 0.3}
+    assert plant == {"rho_4": 0.6}
+    assert [n for _, n in _expand("controller.mu_*")] == list(controller)
+
+
 # --------------------------------------------------------------------------- --fmu-dir
 
 @pytest.mark.fmu

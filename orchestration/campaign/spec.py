@@ -47,6 +47,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..study.scenario import expand_channels
+
 MODES = ("grid", "random")
 COMPONENTS = ("plant", "controller")
 # the per-channel keys of orchestration.study.results.channel_metrics (tests/test_campaign.py
@@ -141,9 +143,7 @@ def _expand(target: str) -> list[tuple[str, str]]:
     comp, dot, name = target.partition(".")
     if comp not in COMPONENTS or not dot or not name:
         raise ValueError(f"vary target {target!r} must look like plant.NAME or controller.NAME")
-    if name.endswith("_*"):
-        return [(comp, f"{name[:-2]}_{i}") for i in range(1, 7)]
-    return [(comp, name)]
+    return [(comp, flat) for flat in expand_channels(name)]
 
 
 def _default(comp: str, name: str) -> float:

@@ -104,8 +104,15 @@ def run_closed_loop(scenario: Optional[Scenario] = None, *, fmu_dir: Path | str 
                limits=LIMITS, coupling=sc.coupling, progress=progress, pool=pool)
 
 
+def expand_channels(name: str) -> list[str]:
+    """A parameter name, or the six per-channel names NAME_1..NAME_6 of NAME_* (as a campaign's
+    targets and --set write them)."""
+    return [f"{name[:-2]}_{i}" for i in range(1, 7)] if name.endswith("_*") else [name]
+
+
 def parse_overrides(items) -> tuple[dict, dict]:
-    """'controller.mu_1=0.3' / 'plant.rho_4=0.5' strings to (plant, controller) dicts."""
+    """'controller.mu_1=0.3' / 'plant.rho_4=0.5' / 'controller.mu_*=0.2' (all six channels)
+    strings to (plant, controller) dicts."""
     plant, controller = {}, {}
     for item in items or ():
         key, eq, value = item.partition("=")
@@ -113,7 +120,8 @@ def parse_overrides(items) -> tuple[dict, dict]:
         if not eq or not dot or comp not in ("plant", "controller") or not name:
             raise ValueError(f"override {item!r} must look like plant.NAME=VALUE or controller.NAME=VALUE")
         target = plant if comp == "plant" else controller
-        target[name] = _parse_value(value.strip())
+        for flat in expand_channels(name):
+            target[flat] = _parse_value(value.strip())
     return plant, controller
 
 
