@@ -69,6 +69,16 @@ class Vehicle:
     dt_max: float = 0.001  # s, largest internal RK4 step
 
 
+# The PX4 x500 (gz model x500: 2.0 kg body, four 0.016 kg rotors at (+-0.174, +-0.174) m; motor
+# constant 8.549e-6 N/(rad/s)^2 at 1000 rad/s, moment constant 0.016, time constant 0.02 s) with
+# its physical scenario: biases at 20 % and disturbances at 10 % of what its rotors, all at 0.8,
+# can give around hover (docs/FLIGHT.md, "The x500"). Typed here from those numbers, not read
+# from plant_fmu/vehicles/x500.ssv.
+X500 = Vehicle(m=2.0643077, Ix=0.023890943, Iy=0.023890943, Iz=0.043999954, a=0.24607316, Jr=2.6498582e-05,
+               f_max=8.54858, b_amp=(1.00766, 1.00766, 0.0228, 1.42505, 2.33598, 2.33598),
+               d_amp=(5.18938, 5.18938, 0.2591, 0.34516, 0.5658, 0.5658))
+
+
 class RigidBody:
     """State: eta (6), eta_dot (6), motor states f_c (4, commanded-thrust units)."""
 
