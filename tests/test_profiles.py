@@ -129,24 +129,30 @@ def test_simulate_runs_both_profiles_side_by_side(fmu_dir, tmp_path, capsys):
 
 
 @pytest.mark.fmu
-def test_export_ssp_embeds_the_flight_profile(fmu_dir, tmp_path, capsys):
-    """`export-ssp --profile flight`: the archive's parameter sets are the flight profile's start
-    values, and libcosim runs the rotor plant from them."""
+@pytest.mark.parametrize("profile", ["flight", "x500"])
+def test_export_ssp_embeds_the_flight_profile(fmu_dir, tmp_path, capsys, profile):
+    """`export-ssp --profile flight|x500`: the archive's parameter sets are the profile's start
+    values (the vehicle's mass and rotor limit, the controller's), and libcosim runs the rotor
+    plant from them."""
     import zipfile
     import xml.etree.ElementTree as ET
 
     from orchestration.cli import main
     from orchestration.interop.ssp import NS, run_libcosim_ssp
 
-    path = tmp_path / "flight.ssp"
-    assert main(["--fmu-dir", str(fmu_dir), "export-ssp", "--profile", "flight", "-o", str(path)]) == 0
+    path = tmp_path / f"{profile}.ssp"
+    assert main(["--fmu-dir", str(fmu_dir), "export-ssp", "--profile", profile, "-o", str(path)]) == 0
     root = ET.fromstring(zipfile.ZipFile(path).read("SystemStructure.ssd"))
     values = {}
     for comp in root.iter(f"{{{NS['ssd']}}}Component"):
         for p in comp.iter(f"{{{NS['ssv']}}}Parameter"):
             values[comp.get("name"), p.get("name")] = next(iter(p)).get("value")
+    vehicle = vehicles.load("paper_x" if profile == "flight" else "x500")
     assert values["plant", "actuation"] == "rotors" and values["plant", "rho_r_1"] == "0.8"
-    assert values["controller", "f_max"] == "8.55" and values["controller", "beta_form"] == "linear"
+    assert float(values["plant", "m"]) == vehicle["m"] and float(values["plant", "f_max"]) == vehicle["f_max"]
+    start = controller_profiles.load(profile)
+    assert float(values["controller", "f_max"]) == start["f_max"] and values["controller", "beta_form"] == "linear"
+    assert values["controller", "mu_base"] == "feedback" and float(values["controller", "s2_1"]) == start["s2_1"]
     algo = root.find(".//{http://opensimulationplatform.com/SSP/OSPAnnotations}FixedStepAlgorithm")
     assert float(algo.get("baseStepSize")) == 0.005
     res = run_libcosim_ssp(path, t_stop=0.05, h=0.005)

@@ -486,6 +486,8 @@ def _libcosim_samples(observer, slave_index, reference, vtype, count):
 
 def register(subparsers) -> None:
     """Add the `export-ssp` subcommand to an argparse subparsers object (cli.py wires it)."""
+    from ..study.profiles import PROFILES
+
     p = subparsers.add_parser(
         "export-ssp", help="write the paper's closed loop as an SSP 1.0 archive",
         description="Write the closed loop (both FMUs, their connections and the scenario's "
@@ -497,12 +499,13 @@ def register(subparsers) -> None:
     # the global `quadfmu --fmu-dir DIR export-ssp` works too: SUPPRESS keeps this one from resetting it
     p.add_argument("--fmu-dir", default=argparse.SUPPRESS,
                    help="folder of the FMUs, built there when missing (default: the global --fmu-dir, fmus)")
-    p.add_argument("--profile", choices=("paper", "flight"), default="paper",
-                   help="whose start values the archive embeds: the paper's profile (default) or the flight "
-                        "profile on the physical vehicle (orchestration/study/profiles.py)")
+    p.add_argument("--profile", choices=PROFILES, default="paper",
+                   help="whose start values the archive embeds: the paper's profile (default), the flight "
+                        "profile on the physical vehicle or the x500 profile on the PX4 x500 "
+                        "(orchestration/study/profiles.py)")
     p.add_argument("--stop-time", type=float, default=20.0, help="DefaultExperiment stopTime in s (default %(default)s)")
     p.add_argument("--step", type=float, default=None,
-                   help="fixed step in s (OSP annotation; default: the profile's, 0.001 paper, 0.005 flight)")
+                   help="fixed step in s (OSP annotation; default: the profile's, 0.001 paper, 0.005 flight and x500)")
     p.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="parameter override, e.g. --set controller.mu_1=0.3 (repeatable)")
     p.set_defaults(func=_cmd_export_ssp)
