@@ -219,7 +219,7 @@ def cmd_reproduce(args) -> int:
     triggers = [s.strip() for item in args.triggers for s in item.split(",") if s.strip()]
     out = reproduce(args.output, fmu_dir=args.fmu_dir, t_stop=args.stop_time, h=args.step,
                     schemes=schemes, triggers=triggers, workers=args.workers, progress=not args.quiet,
-                    comparison=None if args.no_comparison else COMPARISON)
+                    comparison=None if args.no_comparison else COMPARISON, spread_runs=args.spread_runs)
     print(f"{args.stop_time:g} s at h = {args.step * 1e3:g} ms; transmissions per channel, then the "
           f"largest |v1| after convergence (rad, m); study wall time {out['wall_time_s']:.1f} s")
     print(_study_table(out))
@@ -351,6 +351,7 @@ def _ranged(convert, kind: str, ok, valid: str):
 nonnegative_float = _ranged(float, "a number", lambda v: math.isfinite(v) and v >= 0, "[0, inf)")
 positive_float = _ranged(float, "a number", lambda v: math.isfinite(v) and v > 0, "(0, inf)")
 positive_int = _ranged(int, "an integer", lambda v: v >= 1, "1, 2, 3, ...")
+nonnegative_int = _ranged(int, "an integer", lambda v: v >= 0, "0, 1, 2, ...")
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -420,6 +421,9 @@ def make_parser() -> argparse.ArgumentParser:
                    help="triggers, comma- or space-separated (default: event,time)")
     r.add_argument("--no-comparison", action="store_true",
                    help="skip the scheme comparison at 0.5 ms with the paper's thrust conversion (Fig. 8)")
+    r.add_argument("--spread-runs", type=nonnegative_int, default=10,
+                   help="runs per trigger mode of the paper and flight profiles with perturbed initial states, "
+                        "as median and [min, max] in REPORT.md (default: %(default)s; 0: none)")
     r.add_argument("--quiet", action="store_true", help="no progress output")
     r.set_defaults(func=cmd_reproduce)
 

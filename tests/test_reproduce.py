@@ -158,3 +158,21 @@ def test_comparison_study_runs_in_its_own_setting(fmu_dir, tmp_path):
     assert "Scheme comparison" in report and sub["claims"][2]["verdict"] in report
     for info in sub["cases"].values():
         assert f"| {info['scheme']} {info['trigger']} | {info['status']} |" in report
+
+
+def test_report_gives_both_profiles_over_perturbed_runs(fmu_dir, tmp_path):
+    """With spread_runs > 0, REPORT.md tabulates the paper profile (this study's step) and the
+    flight profile (its own 5 ms) as median [min, max] over that many perturbed runs per mode,
+    and spread/<profile>/spread.json holds them."""
+    import json
+
+    out = reproduce(tmp_path, fmu_dir=fmu_dir, t_stop=0.2, h=H, schemes=("FTCFB",), triggers=("event",),
+                    workers=2, progress=False, spread_runs=2)
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "## Counts and errors over perturbed runs" in report
+    for profile, h in (("paper", H), ("flight", 0.005)):
+        data = json.loads((tmp_path / "spread" / profile / "spread.json").read_text())
+        assert data["runs"] == 2 and data["h"] == h and data["profile"] == profile
+        assert set(data["modes"]) == {"event", "time"}
+        assert f"### {profile}" in report and f"{profile} profile: 2 runs per trigger mode" in report
+        assert out["spread"][profile]["modes"]["event"]["finished"] == 2

@@ -3,7 +3,10 @@
 reproduce() runs the matrix scheme x trigger in parallel worker processes, writes each run as
 soon as it ends (raw/<scheme>_<trigger>.csv, or _partial.csv for a run that stopped early),
 then the paper's figures, Table 2, per-channel metrics and REPORT.md with the paper's three
-claims judged from the numbers. A run that diverges is an outcome, not an error.
+claims judged from the numbers. A run that diverges is an outcome, not an error. The event-
+triggered loop is chaotic, so with spread_runs > 0 REPORT.md also gives the counts and errors of
+the paper profile and of the flight profile as a median and [min, max] over perturbed runs
+(orchestration/study/spread.py; spread/<profile>/spread.{json,md}).
 
 As in `quadfmu simulate`, the last row of a result (the sample at t_stop, or the sample at
 which a run failed) is never applied: counts and metrics cover result[:-1].
@@ -266,7 +269,7 @@ def reproduce(out_dir, *, fmu_dir="fmus", t_stop: float = 20.0, h: float = 0.001
               schemes: Sequence[str] = SCHEMES, triggers: Sequence[str] = TRIGGERS, workers: int = 2,
               progress: bool = True, angle_band: float = 0.05, position_band: float = 0.1,
               ratio_max: float = 0.5, loss_factor: float = 2.0, controller: dict | None = None,
-              comparison: dict | None = None) -> dict[str, Any]:
+              comparison: dict | None = None, spread_runs: int = 0) -> dict[str, Any]:
     """Run the study matrix through the FMUs and write figures, Table 2, metrics and REPORT.md.
 
     Bands [rad, m] define settling and the tracking verdicts; ratio_max is the largest
@@ -275,8 +278,11 @@ def reproduce(out_dir, *, fmu_dir="fmus", t_stop: float = 20.0, h: float = 0.001
     controller: extra controller parameters for every case. comparison: a second study of the
     schemes in its own setting (COMPARISON: the only setting in which all three survive,
     docs/DEPARTURES.md), written to out_dir/comparison and summarised in REPORT.md.
+    spread_runs: runs per trigger mode of the paper profile (this study's t_stop, h and
+    controller overrides, FTCFB) and of the flight profile (its own step) with eta0 perturbed by
+    1e-9, written to out_dir/spread/ and tabulated in REPORT.md; 0: none.
     Returns {"out_dir", "report", "files", "cases" (name -> info without the arrays),
-    "table2", "metrics", "claims", "wall_time_s", "comparison"}."""
+    "table2", "metrics", "claims", "wall_time_s", "comparison", "spread" (profile -> spread)}."""
     t_start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -297,15 +303,34 @@ def reproduce(out_dir, *, fmu_dir="fmus", t_stop: float = 20.0, h: float = 0.001
         sub = reproduce(out / "comparison", fmu_dir=fmu_dir, t_stop=t_stop, workers=workers,
                         progress=progress, angle_band=angle_band, position_band=position_band,
                         ratio_max=ratio_max, loss_factor=loss_factor, **comparison)
+    spreads = run_spreads(out / "spread", fmu_dir=str(fmu_dir), t_stop=t_stop, h=h, runs=spread_runs,
+                          workers=workers, controller=controller) if spread_runs > 0 else {}
     wall = time.perf_counter() - t_start
     files = write_tables_and_report(out, cases=cases, table2=t2, metrics=mrows, claims=claims,
                                     figures=figures, t_stop=t_stop, h=h, bands=bands,
                                     t_settle=settle_window(t_stop), wall_time_s=wall,
-                                    controller=controller, comparison=sub and (comparison, sub))
+                                    controller=controller, comparison=sub and (comparison, sub),
+                                    spreads=spreads)
     return {"out_dir": str(out), "report": str(out / "REPORT.md"),
             "files": [str(p) for p in files] + [str(out / f) for f in figures],
             "cases": {n: {k: v for k, v in c.items() if k != "result"} for n, c in cases.items()},
-            "table2": t2, "metrics": mrows, "claims": claims, "wall_time_s": wall, "comparison": sub}
+            "table2": t2, "metrics": mrows, "claims": claims, "wall_time_s": wall, "comparison": sub,
+            "spread": spreads}
+
+
+def run_spreads(folder: Path, *, fmu_dir: str, t_stop: float, h: float, runs: int, workers: int,
+                controller: dict | None = None) -> dict[str, dict]:
+    """The paper profile (as this study runs it) and the flight profile (at its own step), each
+    over `runs` perturbed runs per trigger mode; written to folder/<profile>/."""
+    from . import spread as S
+    from .profiles import scenario
+
+    out = {}
+    for profile, kw in (("paper", {"h": h, "controller": controller or {}}), ("flight", {})):
+        base = scenario(profile, t_stop=t_stop, **kw)
+        out[profile] = S.spread(base, fmu_dir=fmu_dir, runs=runs, workers=workers)
+        S.write(out[profile], folder / profile)
+    return out
 
 
 # --------------------------------------------------------------------------- the paper's claims
@@ -494,7 +519,8 @@ def _same_or_list(values) -> str:
 
 
 def write_tables_and_report(out: Path, *, cases, table2, metrics, claims, figures, t_stop, h, bands,
-                            t_settle, wall_time_s, controller=None, comparison=None) -> list[Path]:
+                            t_settle, wall_time_s, controller=None, comparison=None,
+                            spreads=None) -> list[Path]:
     """table2.{md,csv}, metrics.{md,csv} and REPORT.md; returns the paths."""
     from plant_fmu.parameters import PlantParameters
 
@@ -544,7 +570,7 @@ def write_tables_and_report(out: Path, *, cases, table2, metrics, claims, figure
         markdown_table(case_rows, [("case", "case"), ("status", "status"), ("samples", "samples"),
                                    ("t_end", "last sample [s]", "{:g}"), ("wall", "wall time [s]", "{:.1f}"),
                                    ("csv", "raw CSV")]), "",
-        "## Table 2: transmissions", "", t2md, "",
+        "## Table 2: transmissions (one run per case)", "", t2md, "",
         "## Metrics (compact; every metric per case and channel in [metrics.md](metrics.md), "
         "[metrics.csv](metrics.csv))", "",
         _per_case_md(cases, "max_abs_after", f"largest |v1| for t >= {t_settle:g} s [rad, m]"), "",
@@ -571,5 +597,16 @@ def write_tables_and_report(out: Path, *, cases, table2, metrics, claims, figure
                   *[f"| {c['scheme']} {c['trigger']} | {c['status']} |" for c in sub["cases"].values()], "",
                   f"### ({len(claims)}') {c3['claim']}", "", f"**Verdict: {c3['verdict']}**", ""]
         lines += [f"- {e}" for e in c3["evidence"]] + [""]
+    if spreads:
+        from .spread import markdown as spread_markdown
+
+        lines += ["## Counts and errors over perturbed runs", "",
+                  "The event-triggered loop is chaotic: one ulp in an initial state moves the transmission "
+                  "counts by several per cent, so the single-run digits above are one sample. Below, each "
+                  "profile's figures as the median and [min, max] over runs with eta0 perturbed "
+                  "(`quadfmu spread`; raw in [spread/](spread/)). The flight profile runs on the physical "
+                  "vehicle (docs/FLIGHT.md of the repository).", ""]
+        for profile, sp in spreads.items():
+            lines += [f"### {profile}", "", spread_markdown(sp), ""]
     write_text_atomic(out / "REPORT.md", "\n".join(lines))
     return files + [out / "REPORT.md"]
