@@ -303,14 +303,17 @@ def reproduce(out_dir, *, fmu_dir="fmus", t_stop: float = 20.0, h: float = 0.001
         sub = reproduce(out / "comparison", fmu_dir=fmu_dir, t_stop=t_stop, workers=workers,
                         progress=progress, angle_band=angle_band, position_band=position_band,
                         ratio_max=ratio_max, loss_factor=loss_factor, **comparison)
-    spreads = run_spreads(out / "spread", fmu_dir=str(fmu_dir), t_stop=t_stop, h=h, runs=spread_runs,
-                          workers=workers, controller=controller) if spread_runs > 0 else {}
+    report = dict(cases=cases, table2=t2, metrics=mrows, claims=claims, figures=figures, t_stop=t_stop, h=h,
+                  bands=bands, t_settle=settle_window(t_stop), controller=controller,
+                  comparison=sub and (comparison, sub))
+    # the report of the finished matrix first, so that a Ctrl-C during the spreads loses none of it
+    files = write_tables_and_report(out, wall_time_s=time.perf_counter() - t_start, **report)
+    spreads = {}
+    if spread_runs > 0:
+        spreads = run_spreads(out / "spread", fmu_dir=str(fmu_dir), t_stop=t_stop, h=h, runs=spread_runs,
+                              workers=workers, controller=controller)
+        files = write_tables_and_report(out, wall_time_s=time.perf_counter() - t_start, spreads=spreads, **report)
     wall = time.perf_counter() - t_start
-    files = write_tables_and_report(out, cases=cases, table2=t2, metrics=mrows, claims=claims,
-                                    figures=figures, t_stop=t_stop, h=h, bands=bands,
-                                    t_settle=settle_window(t_stop), wall_time_s=wall,
-                                    controller=controller, comparison=sub and (comparison, sub),
-                                    spreads=spreads)
     return {"out_dir": str(out), "report": str(out / "REPORT.md"),
             "files": [str(p) for p in files] + [str(out / f) for f in figures],
             "cases": {n: {k: v for k, v in c.items() if k != "result"} for n, c in cases.items()},
