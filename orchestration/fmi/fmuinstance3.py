@@ -208,11 +208,11 @@ class FmuInstance3(FmuInstance):
             raise self._fail("fmi3SetFloat64", status, first)
 
     def typed_getter(self, typ: str, n: int):
-        """(fn, buffer) for n Integer or Boolean values: fn(instance, vrs, n, buffer) -> status, the
-        raw fmi3GetInt32 / fmi3GetBoolean with nValues = n (master._Typed)."""
+        """(fn, buffer, name) for n Integer or Boolean values: fn(instance, vrs, n, buffer) -> status,
+        the raw fmi3GetInt32 / fmi3GetBoolean (name) with nValues = n (master._Typed)."""
         name, ctype = {"Integer": ("fmi3GetInt32", c_int32), "Boolean": ("fmi3GetBoolean", c_bool)}[typ]
         raw = self._fmu._functions[name]
-        return (lambda comp, vrs, m, buf: raw(comp, vrs, m, buf, m)), (ctype * n)()
+        return (lambda comp, vrs, m, buf: raw(comp, vrs, m, buf, m)), (ctype * n)(), name
 
     def _fmi3_type(self, name: str) -> str:
         self.vr(name)  # KeyError with close matches

@@ -161,10 +161,11 @@ class _Typed:
                 else:
                     vrs = (fmi2ValueReference * len(pos))(*(inst.vr(self.names[i]) for i in pos))
                     if hasattr(inst, "typed_getter"):  # FmuInstance3: fmi3 types and nValues
-                        fn, buf = inst.typed_getter(typ, len(pos))
+                        fn, buf, fname = inst.typed_getter(typ, len(pos))
                     else:
-                        fn, buf = fmu._functions[f"fmi2Get{typ}"], (c_int * len(pos))()  # both C int
-                    call = (fn, fmu.component, vrs, len(pos), buf)
+                        fname = f"fmi2Get{typ}"
+                        fn, buf = fmu._functions[fname], (c_int * len(pos))()  # both C int
+                    call = (fn, fmu.component, vrs, len(pos), buf, fname)
                 self.groups.append((typ, vrs, pos, call))
 
     def read_into(self, out: np.ndarray, cols: Sequence[int]) -> None:
@@ -174,13 +175,13 @@ class _Typed:
             if call is None:
                 vals = inst.get_vrs(vrs)
             else:
-                fn, comp, vrs, n, buf = call
+                fn, comp, vrs, n, buf, fname = call
                 m = len(inst.messages)
                 status = fn(comp, vrs, n, buf)
                 if status > 1:
-                    raise inst._fail(f"fmi2Get{typ}", status, m)
+                    raise inst._fail(fname, status, m)
                 if len(inst.messages) != m and any(st >= 3 for st, _, _ in inst.messages[m:]):
-                    raise inst._fail(f"fmi2Get{typ}", 3, m)  # logged an error: failed (FmuInstance._call)
+                    raise inst._fail(fname, 3, m)  # logged an error: failed (FmuInstance._call)
                 vals = buf
             for p, v in zip(pos, vals):
                 out[cols[p]] = v
