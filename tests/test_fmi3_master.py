@@ -249,43 +249,15 @@ def test_spread_runs_the_fmi3_pair_as_the_fmi2_pair(fmus):
 
 # ------------------------------------------------------------------ fmu-manipulation-toolbox container
 
-def _fmi3_container(fmus, dest: Path, fmi_version: int) -> Path:
-    """orchestration/interop/container.py's container, built the same way from the FMI 3.0 pair."""
-    import shutil
-    import tempfile
-
-    from fmu_manipulation_toolbox.container import FMUContainer
-    from orchestration.study.scenario import STATES
-
-    files = {"plant": fmu_path3(PLANT, fmus).name, "controller": fmu_path3(CONTROLLER, fmus).name}
-    stage = Path(tempfile.mkdtemp(prefix="c3_"))
-    try:
-        for spec in (PLANT, CONTROLLER):
-            shutil.copy2(fmu_path3(spec, fmus), stage)
-        box = FMUContainer(dest.stem, stage, fmi_version=fmi_version)
-        box.get_fmu(files["plant"])
-        box.get_fmu(files["controller"])
-        for conn in CONNECTIONS:
-            (sc, sv), (dc, dv) = conn.src.split(".", 1), conn.dst.split(".", 1)
-            box.add_link(files[sc], sv, files[dc], dv)
-        box.add_start_value(files["plant"], "form", "channel")
-        box.add_start_value(files["controller"], "internal_reference", "true")
-        for s in STATES:
-            box.add_output(files["plant"], s, f"plant.{s}")
-        box.make_fmu(f"{dest.stem}.fmu", step_size=0.001)
-        shutil.copyfile(stage / f"{dest.stem}.fmu", dest)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    return dest
-
-
 def test_fmu_manipulation_toolbox_container_runs_the_fmi3_pair(fmus, tmp_path):
-    """fmu-manipulation-toolbox 2.0 embeds the FMI 3.0 pair in an FMI 3.0 container, and fmpy's
-    command line runs it: the 12 plant states equal those of the FMI 2.0 pair's container
-    (`quadfmu build-container`) with the same text over 0.2 s."""
+    """`quadfmu build-container --fmi 3`: fmu-manipulation-toolbox 2.0 embeds the FMI 3.0 pair in
+    an FMI 3.0 container, and fmpy's command line runs it: the 12 plant states equal those of the
+    FMI 2.0 pair's container (`quadfmu build-container`) with the same text over 0.2 s."""
+    from orchestration.cli import main
     from orchestration.interop.container import build_closed_loop_fmu
 
-    c3 = _fmi3_container(fmus, tmp_path / "Loop3.fmu", fmi_version=3)
+    c3 = tmp_path / "Loop3.fmu"
+    assert main(["--fmu-dir", str(fmus), "build-container", "--fmi", "3", "--dest", str(c3)]) == 0
     assert fmi_version(c3) == "3.0"
     c2 = build_closed_loop_fmu(tmp_path / "Loop2.fmu", fmu_dir=fmus)
     args = ("--stop-time", "0.2", "--output-interval", "0.001")

@@ -31,6 +31,7 @@ from ..study.results import atomic_path
 from ..study.scenario import CONNECTIONS, PLANT_FORM, STATES, STEP
 
 DEFAULT_DEST = Path("fmus") / "QuadrotorClosedLoop.fmu"
+DEFAULT_DEST3 = Path("fmus") / "QuadrotorClosedLoop_fmi3.fmu"  # --fmi 3: the FMI 3.0 pair in an FMI 3.0 container
 # controller outputs exposed next to the 12 plant states
 CONTROLLER_OUTPUTS = ("tau_T", "tau_phi", "tau_theta", "tau_psi", "u_a_4", "u_a_5", "u_a_6", "phi_d", "theta_d",
                       *(f"n_tx_{i}" for i in range(1, 7)))
@@ -43,34 +44,45 @@ def _start_literal(value) -> str:
     return str(value)
 
 
-def build_closed_loop_fmu(dest: Path | str = DEFAULT_DEST, *, fmu_dir: Path | str = "fmus",
+def build_closed_loop_fmu(dest: Path | str | None = None, *, fmu_dir: Path | str = "fmus",
                           plant: Optional[Mapping[str, object]] = None,
                           controller: Optional[Mapping[str, object]] = None,
-                          step: float = STEP) -> Path:
-    """Build (when missing or stale) the two FMUs into fmu_dir, then the container FMU at dest.
+                          step: float = STEP, fmi: int = 2) -> Path:
+    """Build (when missing or stale) the two FMUs into fmu_dir, then the container FMU at dest
+    (default DEFAULT_DEST, or DEFAULT_DEST3 with fmi = 3).
 
     plant/controller: extra start values of the embedded FMUs by variable name (on top of
     form = channel and internal_reference = true). step: the container's internal step, s.
+    fmi: 2 embeds the FMI 2.0 pair in an FMI 2.0 container, 3 the FMI 3.0 pair in an FMI 3.0 one.
     Outputs: plant.<state> for the 12 states and controller.<name> for CONTROLLER_OUTPUTS.
     """
+    if fmi not in (2, 3):
+        raise ValueError(f"fmi = {fmi!r} is outside the valid range (2, 3)")
     try:
         from fmu_manipulation_toolbox.container import FMUContainer
     except ImportError as e:  # pragma: no cover - depends on the environment
         raise RuntimeError("building the container needs fmu-manipulation-toolbox 2.0 "
                            "(pip install 'fmu-manipulation-toolbox==2.0')") from e
 
-    dest = Path(dest)
-    paths = build(fmu_dir)
+    dest = Path(dest) if dest is not None else (DEFAULT_DEST3 if fmi == 3 else DEFAULT_DEST)
+    if fmi == 3:
+        from ..fmi.build3 import build3, fmu_path3
+
+        build3(fmu_dir)
+        paths = {spec: fmu_path3(spec, fmu_dir) for spec in (PLANT, CONTROLLER)}
+    else:
+        build(fmu_dir)
+        paths = {spec: fmu_path(spec, fmu_dir) for spec in (PLANT, CONTROLLER)}
     plant_start = {"form": PLANT_FORM, **(plant or {})}
     controller_start = {"internal_reference": True, **(controller or {})}
-    files = {"plant": fmu_path(PLANT, fmu_dir).name, "controller": fmu_path(CONTROLLER, fmu_dir).name}
+    files = {"plant": paths[PLANT].name, "controller": paths[CONTROLLER].name}
 
     stage = Path(tempfile.mkdtemp(prefix="quadfmu_container_"))
     try:
         # FMUContainer reads the FMUs from, and builds inside, one folder: a private copy
         for spec in (PLANT, CONTROLLER):
-            shutil.copy2(paths[spec.model_name], stage / fmu_path(spec, fmu_dir).name)
-        box = FMUContainer(dest.stem, stage, fmi_version=2)
+            shutil.copy2(paths[spec], stage / paths[spec].name)
+        box = FMUContainer(dest.stem, stage, fmi_version=fmi)
         box.get_fmu(files["plant"])  # first: initialized first (see the module docstring)
         box.get_fmu(files["controller"])
         for conn in CONNECTIONS:
@@ -96,7 +108,7 @@ def build_closed_loop_fmu(dest: Path | str = DEFAULT_DEST, *, fmu_dir: Path | st
 def cmd_build_container(args) -> int:
     from ..fmi.fmubuild import validate
 
-    path = build_closed_loop_fmu(args.dest, fmu_dir=args.fmu_dir)
+    path = build_closed_loop_fmu(args.dest, fmu_dir=args.fmu_dir, fmi=int(args.fmi))
     problems = validate(path)
     print(f"{path}: {'valid' if not problems else 'INVALID'} (coupling inside: {COUPLING})")
     for p in problems:
@@ -105,8 +117,11 @@ def cmd_build_container(args) -> int:
 
 
 def register(subparsers) -> None:
-    """Add `quadfmu build-container [--dest PATH]` (uses the global --fmu-dir)."""
+    """Add `quadfmu build-container [--dest PATH] [--fmi 2|3]` (uses the global --fmu-dir)."""
     c = subparsers.add_parser("build-container",
                               help="one closed-loop FMU (plant + controller, Jacobi) that fmpy simulate can run")
-    c.add_argument("--dest", default=str(DEFAULT_DEST), help=f"output FMU (default: {DEFAULT_DEST})")
+    c.add_argument("--dest", default=None,
+                   help=f"output FMU (default: {DEFAULT_DEST}, or {DEFAULT_DEST3} with --fmi 3)")
+    c.add_argument("--fmi", choices=("2", "3"), default="2",
+                   help="FMI version of the container and the pair it embeds (default 2)")
     c.set_defaults(func=cmd_build_container)
