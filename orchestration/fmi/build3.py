@@ -45,3 +45,16 @@ def build3(folder: Path | str = DEFAULT_FMU_DIR, *, force: bool = False, log=Non
                        interface=INTERFACE.get(spec.model_name, "CoSimulation"))
         paths[spec.model_name] = path
     return paths
+
+
+def pair_paths(folder: Path | str = DEFAULT_FMU_DIR, fmi: int = 2, *, build_missing: bool = True) -> dict[str, Path]:
+    """{"plant": path, "controller": path} of the co-simulation pair of FMI version fmi (2:
+    NAME.fmu, 3: NAME_fmi3.fmu), built into folder first when missing or stale (build_missing)."""
+    from .build import build, fmu_path
+
+    if fmi not in (2, 3):
+        raise ValueError(f"fmi = {fmi!r} is not an FMI version of these FMUs: 2 or 3")
+    if build_missing:
+        (build3 if fmi == 3 else build)(folder)
+    path_of = fmu_path3 if fmi == 3 else fmu_path
+    return {"plant": path_of(PLANT, folder), "controller": path_of(CONTROLLER, folder)}

@@ -26,7 +26,6 @@ import tempfile
 from pathlib import Path
 from typing import Mapping, Optional
 
-from ..fmi.build import CONTROLLER, PLANT, build, fmu_path
 from ..study.results import atomic_path
 from ..study.scenario import CONNECTIONS, PLANT_FORM, STATES, STEP
 
@@ -56,32 +55,25 @@ def build_closed_loop_fmu(dest: Path | str | None = None, *, fmu_dir: Path | str
     fmi: 2 embeds the FMI 2.0 pair in an FMI 2.0 container, 3 the FMI 3.0 pair in an FMI 3.0 one.
     Outputs: plant.<state> for the 12 states and controller.<name> for CONTROLLER_OUTPUTS.
     """
-    if fmi not in (2, 3):
-        raise ValueError(f"fmi = {fmi!r} is outside the valid range (2, 3)")
+    from ..fmi.build3 import pair_paths
+
     try:
         from fmu_manipulation_toolbox.container import FMUContainer
     except ImportError as e:  # pragma: no cover - depends on the environment
         raise RuntimeError("building the container needs fmu-manipulation-toolbox 2.0 "
                            "(pip install 'fmu-manipulation-toolbox==2.0')") from e
 
+    paths = pair_paths(fmu_dir, fmi)  # refuses an fmi other than 2 or 3
     dest = Path(dest) if dest is not None else (DEFAULT_DEST3 if fmi == 3 else DEFAULT_DEST)
-    if fmi == 3:
-        from ..fmi.build3 import build3, fmu_path3
-
-        build3(fmu_dir)
-        paths = {spec: fmu_path3(spec, fmu_dir) for spec in (PLANT, CONTROLLER)}
-    else:
-        build(fmu_dir)
-        paths = {spec: fmu_path(spec, fmu_dir) for spec in (PLANT, CONTROLLER)}
     plant_start = {"form": PLANT_FORM, **(plant or {})}
     controller_start = {"internal_reference": True, **(controller or {})}
-    files = {"plant": paths[PLANT].name, "controller": paths[CONTROLLER].name}
+    files = {name: path.name for name, path in paths.items()}
 
     stage = Path(tempfile.mkdtemp(prefix="quadfmu_container_"))
     try:
         # FMUContainer reads the FMUs from, and builds inside, one folder: a private copy
-        for spec in (PLANT, CONTROLLER):
-            shutil.copy2(paths[spec], stage / paths[spec].name)
+        for path in paths.values():
+            shutil.copy2(path, stage / path.name)
         box = FMUContainer(dest.stem, stage, fmi_version=fmi)
         box.get_fmu(files["plant"])  # first: initialized first (see the module docstring)
         box.get_fmu(files["controller"])

@@ -67,7 +67,6 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from .. import __version__
-from ..fmi.build import CONTROLLER, PLANT, build, fmu_path
 from ..fmi.fmuinstance import pythonfmu_host_hygiene
 from ..fmi.fmuinstance3 import as_fmi2_scalars
 from ..fmi.master import Component, Connection, fmu_file_error, run, typed_parameters
@@ -147,13 +146,10 @@ def export_ssp(path: Path | str = DEFAULT_SSP, *, fmu_dir: Path | str = "fmus", 
         raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
     if not (math.isfinite(t_stop) and t_stop > t_start):
         raise ValueError(f"stop time {t_stop!r} s must be finite and > start time {t_start!r} s")
-    if fmi not in (2, 3):
-        raise ValueError(f"fmi = {fmi!r} is not an FMI version of these FMUs: 2 or 3")
-    from ..fmi.build3 import build3, fmu_path3
-    if build_missing:
-        (build3 if fmi == 3 else build)(fmu_dir)
-    path_of = fmu_path3 if fmi == 3 else fmu_path
-    fmus = {"controller": path_of(CONTROLLER, fmu_dir), "plant": path_of(PLANT, fmu_dir)}
+    from ..fmi.build3 import pair_paths
+
+    paths = pair_paths(fmu_dir, fmi, build_missing=build_missing)
+    fmus = {"controller": paths["controller"], "plant": paths["plant"]}
     params = scenario_parameters(scenario)
     driven: dict[str, list[str]] = {name: [] for name in fmus}
     for conn in CONNECTIONS:

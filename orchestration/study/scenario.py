@@ -15,7 +15,6 @@ import numpy as np
 
 from controller_fmu.reference import paper_reference
 
-from ..fmi.build import CONTROLLER, PLANT, build, fmu_path
 from ..fmi.master import Component, Connection, Limit, run
 
 CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
@@ -88,17 +87,12 @@ def run_closed_loop(scenario: Optional[Scenario] = None, *, fmu_dir: Path | str 
     pool: an orchestration.fmi.master.InstancePool to reuse the instances from; fmi: 2 for the
     FMI 2.0 pair (NAME.fmu), 3 for the FMI 3.0 co-simulation pair (NAME_fmi3.fmu, docs/FMI3.md)."""
     sc = scenario or Scenario()
-    if fmi not in (2, 3):
-        raise ValueError(f"fmi = {fmi!r} is not an FMI version of these FMUs: 2 or 3")
-    if fmi == 3:
-        from ..fmi.build3 import build3, fmu_path3 as path_of
-    else:
-        path_of = fmu_path
-    if build_missing:
-        (build3 if fmi == 3 else build)(fmu_dir)
+    from ..fmi.build3 import pair_paths
+
+    paths = pair_paths(fmu_dir, fmi, build_missing=build_missing)
     components = [
-        Component("controller", str(path_of(CONTROLLER, fmu_dir)), sc.controller),
-        Component("plant", str(path_of(PLANT, fmu_dir)), sc.plant_parameters()),
+        Component("controller", str(paths["controller"]), sc.controller),
+        Component("plant", str(paths["plant"]), sc.plant_parameters()),
     ]
     return run(components, CONNECTIONS, t_stop=sc.t_stop, h=sc.h, record=record, external=reference_inputs,
                limits=LIMITS, coupling=sc.coupling, progress=progress, pool=pool)
