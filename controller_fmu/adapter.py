@@ -93,6 +93,7 @@ PARAMETER_DOCS = {
     "dob_wn": ("rad/s", "bandwidth of the disturbance observer whose estimate is fed forward into beta (0: off)", CHANNELS),
     "dob_lead": ("s", "prediction horizon of the fed-forward disturbance estimate, d_hat + dob_lead d_hat'", CHANNELS),
     "dob_tau": ("s", "actuator time constant in the disturbance observer's model (0: no lag)"),
+    "u_switch": (_FORCE, "switching threshold: the trigger's relative band and eq. (15)'s inflation count |u| only up to u_switch (0: off)", CHANNELS),
 }
 
 _MEAS = CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)

@@ -140,6 +140,11 @@ class ControllerParameters:
     # time constant of the actuators as the observer models them: the applied input reaches the
     # vehicle through a first-order lag (the rotors' motor lag); 0: no lag
     dob_tau: float = 0.0  # s
+    # switching threshold (Xing, Wen, Liu, Su, Cai, IEEE TAC 62(4), 2017): the trigger's relative
+    # share grows with |base| only up to u_switch_i, above which the band is the fixed
+    # mu_i u_switch_i + s2_i; eq. (15)'s inflation follows it, beta = -(a + mu_i sat(a, u_switch_i))
+    # with a the bracket that (1 + mu_i) multiplies. 0: off, eqs. (15), (16)/(27)
+    u_switch: tuple[float, ...] = field(default=_rep(0.0))  # N (N m for psi)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -216,5 +221,7 @@ def validate(c: ControllerParameters) -> None:
         _check(f"dob_wn_{i}", x, x >= 0, "[0, inf) (0: off)")
     for i, x in enumerate(c.dob_lead, start=1):
         _check(f"dob_lead_{i}", x, x >= 0, "[0, inf)")
+    for i, x in enumerate(c.u_switch, start=1):
+        _check(f"u_switch_{i}", x, x >= 0, "[0, inf) (0: off)")
     _check("dob_tau", c.dob_tau, math.isfinite(c.dob_tau) and c.dob_tau >= 0, "[0, inf) (0: no lag)")
     _check("t_ramp", c.t_ramp, math.isfinite(c.t_ramp) and c.t_ramp >= 0, "[0, inf) (0: off)")

@@ -177,7 +177,8 @@ def test_shaped_start_is_continuous_and_joins_the_reference():
                                         ("thrust_keep", 1.5), ("u_max", (1.0, 1.0, -1.0, 1.0, 1.0, 1.0)),
                                         ("u_max", (math.nan,) * 6), ("dob_wn", (-1.0,) * 6),
                                         ("dob_wn", (math.inf,) * 6), ("dob_lead", (0.0, -0.1, 0, 0, 0, 0)),
-                                        ("dob_tau", -0.01), ("dob_tau", math.inf), ("mu_base", "beta")])
+                                        ("dob_tau", -0.01), ("dob_tau", math.inf), ("mu_base", "beta"),
+                                        ("u_switch", (0.0, 0.0, 0.0, -0.3, 0.3, 0.3)), ("u_switch", (math.inf,) * 6)])
 def test_new_parameters_validated(name, value):
     """Bad values are a ValueError naming the parameter, the value and the valid range."""
     with pytest.raises(ValueError, match=rf"{name}(_\d)? = .* is outside the valid range"):
@@ -250,17 +251,18 @@ def test_dob_actuator_lag_model():
 _dob_estimate = python_function(K.dob_estimate)
 
 
-@pytest.mark.parametrize("mu_base", ["u_a", "feedback"])
-def test_mu_base_is_the_trigger_condition(mu_base):
+@pytest.mark.parametrize("mu_base,u_switch", [("u_a", 0.0), ("feedback", 0.0), ("feedback", 0.05)])
+def test_mu_base_and_u_switch_are_the_trigger_condition(mu_base, u_switch):
     """Open loop with an observer on every channel: each sample's events are exactly
-    |beta - u_a| >= mu |base| + s2 with the u_a held before it, base = u_a (eq. 16) or
-    u_a - u_ff (u_ff = -d_hat/(g rho_c), the observer's feed-forward); the two bases decide
-    differently at some sample (the feed-forward is not negligible here)."""
+    |beta - u_a| >= mu min(|base|, D) + s2 with the u_a held before it, base = u_a (eq. 16) or
+    u_a - u_ff (u_ff = -d_hat/(g rho_c), the observer's feed-forward), D = u_switch (inf when 0);
+    the other choice (the other base; without the cap) decides differently at some sample."""
     p = ControllerParameters(dob_wn=(20.0, 20.0, 5.0, 10.0, 12.0, 12.0), beta_form="linear",
-                             mu=(0.3,) * 6, mu_base=mu_base)
+                             mu=(0.3,) * 6, mu_base=mu_base, u_switch=(u_switch,) * 6)
     c = Controller(p)
     P = K.pack_parameters(p)
     eta = (0.05, -0.05, 0.5, 0.3, 0.2, -0.2)
+    D = u_switch if u_switch > 0 else math.inf
     differ = 0
     for k in range(400):
         t = k * 0.005
@@ -271,13 +273,42 @@ def test_mu_base_is_the_trigger_condition(mu_base):
         if k > 0:
             ff = np.array([-_dob_estimate(P, X, i, eta_dot[i]) / (p.g_i[i] * p.rho_c[i]) for i in range(6)])
             gap = np.abs(np.asarray(out.beta) - held)
-            on_ua = gap >= np.array(p.mu) * np.abs(held) + np.array(p.s2)
-            on_fb = gap >= np.array(p.mu) * np.abs(held - ff) + np.array(p.s2)
-            assert np.array_equal(out.events, on_fb if mu_base == "feedback" else on_ua), (k, out.events)
-            differ += int((on_ua != on_fb).sum())
+            base = np.abs(held - ff) if mu_base == "feedback" else np.abs(held)
+            on = gap >= np.array(p.mu) * np.minimum(base, D) + np.array(p.s2)
+            assert np.array_equal(out.events, on), (k, out.events)
+            if u_switch > 0:
+                other = base  # without the cap
+            else:  # the other base
+                other = np.abs(held) if mu_base == "feedback" else np.abs(held - ff)
+            on_other = gap >= np.array(p.mu) * other + np.array(p.s2)
+            differ += int((on != on_other).sum())
         c.commit(out)
         c.advance(t, 0.005, out)
     assert differ > 0
+
+
+@pytest.mark.parametrize("beta_form", ["linear", "tanh"])
+@pytest.mark.parametrize("channels", [(0, 1, 2), (3, 4, 5)])
+def test_u_switch_caps_the_inflation_of_eq_15(beta_form, channels):
+    """At the first sample (the same state for both): without u_switch beta = -(1 + mu) a,
+    eq. (15); with u_switch_i = D, beta_i = -(a + mu sat(a, D)): the same where |a| <= D,
+    a + mu D sign(a) beyond (both cases occur over the states tried). The switch is on either
+    the attitude or the position channels, and only those are compared (phi_d, theta_d come
+    from the position laws)."""
+    mu, D = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.5]), 0.3
+    u_switch = tuple(D if i in channels else 0.0 for i in range(6))
+    ref, ref_dot = paper_reference(0.0)
+    seen = set()
+    for k in range(40):
+        e = 0.002 * (k - 20)  # from near the reference to 0.04 m / rad off it
+        eta = (0.02 * math.sin(k), -0.03 * math.cos(k), ref[0] + e, ref[1] + e, ref[2] - e, ref[3] + 2 * e)
+        b = [np.asarray(Controller(ControllerParameters(mu=tuple(mu), beta_form=beta_form, u_switch=sw))
+                        .evaluate(0.0, eta, (0.0,) * 6, ref, ref_dot).beta) for sw in ((0.0,) * 6, u_switch)]
+        a = -b[0] / (1.0 + mu)
+        ch = list(channels)
+        np.testing.assert_allclose(b[1][ch], -(a + mu * np.clip(a, -D, D))[ch], rtol=1e-12, atol=1e-12)
+        seen |= set(np.abs(a[ch]) > D)
+    assert seen == {True, False}
 
 
 def test_mu_base_feedback_keeps_the_offset_out_of_the_band():
@@ -294,3 +325,18 @@ def test_mu_base_feedback_keeps_the_offset_out_of_the_band():
         t, _, ez = _fly_z(p, d, t_end=10.0)
         err[base] = np.abs(ez[t >= 5.0]).max()
     assert err["feedback"] < err["u_a"] / 3
+
+
+def test_u_switch_keeps_paper_x_converging_at_mu_half():
+    """The flight profile on paper_x (both cores in-process, 5 ms, the physical scenario) with
+    mu = 0.5 on every channel, the flight_trigger campaign's corner: with the profile's u_switch
+    the position errors after 12 s are under issue 8's 0.05 m; with u_switch off they are over
+    0.2 m (the bias onsets' transients widen the band and the inflated law)."""
+    from orchestration.study.inprocess import run_inprocess
+    from orchestration.study.profiles import scenario
+
+    worst = {}
+    for label, extra in (("on", {}), ("off", {f"u_switch_{i}": 0.0 for i in range(1, 7)})):
+        r = run_inprocess(scenario("flight", controller={**{f"mu_{i}": 0.5 for i in range(1, 7)}, **extra}))
+        worst[label] = np.abs(r["v1"][r["time"] >= 12.0, 3:]).max()
+    assert worst["on"] < 0.05 < 0.2 < worst["off"], worst

@@ -96,8 +96,8 @@ def test_flight_profile_flies_the_foreign_plant(flight_run):
 def test_flight_profile_meets_position_and_saturation_targets(flight_run):
     """Requirement (issue 8): after 12 s |position error| < 0.05 m; the mixer saturated less than
     5 % of the samples after 2 s. Measured on this plant (whose own mixer counts a rotor command at
-    0 or f_max as saturated; docs/FLIGHT.md): at 5 ms z 0.029, x 0.019, y 0.039 m, saturated
-    1.9 %; at 10 ms 0.035, 0.032, 0.044 m, 3.3 % (5.3 % before mu_base = "feedback")."""
+    0 or f_max as saturated; docs/FLIGHT.md): at 5 ms z 0.021, x 0.019, y 0.043 m, saturated
+    1.6 %; at 10 ms 0.028, 0.030, 0.045 m, 1.6 % (5.3 % before mu_base = "feedback")."""
     m = flight_run
     assert all(m.err_after_12[c] < 0.05 for c in ("z", "x", "y")), m.summary()
     assert m.sat_fraction < 0.05, m.summary()

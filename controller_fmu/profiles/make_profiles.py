@@ -41,8 +41,9 @@ FLIGHT: dict = {
     **_vec("l1", [0.01] * 6, f"almost no leakage, so the bias estimate needs no standing error; {LOG}"),
     **_vec("mu", [0.1, 0.1, 0.5, 0.05, 0.05, 0.05], f"small relative thresholds on roll, pitch (0.1: the (1 + mu) of eq. (15) inflates the whole law, feed-forward included) and position (with 0.5 the held position forces step phi_d/theta_d, the roll/pitch demand saturates and the vehicle loses height); {LOG}"),
     "mu_base": ("feedback", f"the relative threshold counts the held input less the observer's feed-forward (the loss of effectiveness and the biases), the share that (1 + mu) inflates: mixer saturated 2.2 % instead of 3.3 % at 5 ms, z error at 10 ms within 6 % of time-triggered instead of 44 % (#41); {LOG}"),
-    **_vec("s2", [0.3, 0.1, 0.005, 0.2, 0.12, 0.18], f"absolute trigger thresholds scaled to each channel's authority, set for Table 2's counts (roll 0.3: at 1 ms 0.25 gave 731 roll transmissions > 712; x, y 0.12, 0.18: with mu_base feedback, 0.1, 0.15 gave 255, 291 > 246, 260 at 1 ms, #41); {LOG}"),
-    **_vec("s1", [0.66, 0.22, 0.012, 0.45, 0.264, 0.396], f"2.2 s2 or more, so s1 > s2/(1 - mu) (eq. 15) holds for every mu up to 0.5 (the robustness campaign's range); {LOG}"),
+    **_vec("u_switch", [0, 0, 0, 0.3, 0.3, 0.3], f"switching threshold on z, x, y: the band's relative share and eq. (15)'s inflation count at most 0.3 N (the feedback share's 95th percentile outside the bias onsets is 0.2-0.6 N, at the onsets 4-12 N): with mu 0.2 to 0.5 on every channel the onsets' transients no longer widen the band or the law (position 0.16-1.25 m -> at most 0.044 m, #43); 0.2 / 0.5 / 1.0 converged 15 / 13 / 8 of the 15 mu cases; {LOG}"),
+    **_vec("s2", [0.3, 0.1, 0.005, 0.2, 0.12, 0.2], f"absolute trigger thresholds scaled to each channel's authority, set for Table 2's counts (roll 0.3: at 1 ms 0.25 gave 731 roll transmissions > 712; x 0.12: with mu_base feedback, 0.1 gave 255 > 246 at 1 ms, #41; y 0.2: with u_switch, 0.18 gave 273 > 260 at 1 ms, #43); {LOG}"),
+    **_vec("s1", [0.66, 0.22, 0.012, 0.45, 0.264, 0.44], f"2.2 s2 or more, so s1 > s2/(1 - mu) (eq. 15) holds for every mu up to 0.5 (the robustness campaign's range); {LOG}"),
     **_vec("dob_wn", [20, 20, 5, 10, 12, 12], f"disturbance observer bandwidths: attitude 20 rad/s, yaw 5 (its authority is 0.13 rad/s^2), z 10, x, y 12 (the y bias is at 2 rad/s); {LOG}"),
     **_vec("dob_lead", [0, 0, 0, 0, 0.25, 0.25], f"x, y: predict the estimate over the tilt path's delay (the phi_d/theta_d filter, 2/wn_d = 0.2 s, and the attitude loop); {LOG}"),
     "dob_tau": (0.02, f"paper_x motor lag (docs/FLIGHT.md): without it in the observer's model the rotors' lag read as a disturbance and roll/pitch went into a 4 Hz limit cycle after the bias onsets; {LOG}"),
@@ -75,6 +76,7 @@ X500_GAINS: dict = {
     **_vec("dob_lead", [0, 0, 0, 0, 0.18, 0.18], f"x, y: prediction over the tilt path's delay, 2/wn_d = 0.13 s plus the attitude loop (flight 0.25 with wn_d 10); {LOG_X500}"),
     **_vec("s2", [0.075, 0.025, 0.00125, 0.2, 0.12, 0.22], f"absolute trigger thresholds: roll, pitch, yaw a quarter of flight.ssv's (the x500's inertias are 23 to 28 times smaller, so the same torque error is a larger attitude error: roll 0.015 -> 0.007 rad event-triggered at 5 ms, #8); y 0.22 (0.18 gave 267 > 260 transmissions at 1 ms in one of 10 runs, #8); {LOG_X500}"),
     **_vec("s1", [0.66, 0.22, 0.012, 0.45, 0.264, 0.484], f"2.2 s2 or more, so s1 > s2/(1 - mu) (eq. 15) holds for every mu up to 0.5; {LOG_X500}"),
+    **_vec("u_switch", [0] * 6, f"off: every mu case converges on the x500 without it, and with flight.ssv's 0.3 on z, x, y one run per step changed the position error by at most 0.002 m (#8b); {LOG_X500}"),
 }
 
 

@@ -37,6 +37,8 @@ def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
             break
         ctrl.commit(out)
         ctrl.advance(t, h, out)
-        u = out.u_a.tolist()
-        plant.step(t, h, out.tau_T, (u[0], u[1], u[2]), (u[3], u[4], u[5]))
+        # as the FMUs are wired: the sent commands (tau_T, tau_phi, tau_theta, tau_psi), and u_a_4..6
+        # for the channel plant form
+        c, u = out.u_cmd.tolist(), out.u_a.tolist()
+        plant.step(t, h, c[0], (c[1], c[2], c[3]), (u[3], u[4], u[5]))
     return {"time": h * np.arange(n + 1), "eta": eta, "v1": v1, "u_a": u_a, "n_tx": ctrl.transmissions.copy()}
