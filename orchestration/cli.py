@@ -18,7 +18,7 @@ from pathlib import Path
 
 from . import __version__, sigint
 from .fmi.build import DEFAULT_FMU_DIR, build
-from .fmi.build3 import build3
+from .fmi.build3 import build3, pair_paths
 from .fmi.fmubuild import validate
 from .fmi.fmuinstance import FmuError
 from .fmi.master import Interrupted, SimulationError
@@ -85,7 +85,7 @@ def _scenarios_from(args) -> list[tuple[Scenario, Path]]:
 def cmd_simulate(args) -> int:
     """Each profile asked for (default: both), event- and time-triggered, with a table each."""
     tables, code = [], 0
-    (build3 if args.fmi == "3" else build)(args.fmu_dir)
+    pair_paths(args.fmu_dir, int(args.fmi))  # built when missing or stale
     for sc, out_dir in _scenarios_from(args):
         rc, table = _simulate(args, sc, out_dir)
         if rc == EXIT_INTERRUPTED:
@@ -242,7 +242,7 @@ def cmd_spread(args) -> int:
     each profile asked for (the paper's in --output, the flight's in --output/flight)."""
     from .study.spread import markdown, spread, write
 
-    (build3 if args.fmi == "3" else build)(args.fmu_dir)
+    pair_paths(args.fmu_dir, int(args.fmi))  # built when missing or stale
     triggers = ("event", "time") if args.trigger == "both" else (args.trigger,)
     code = 0
     for base, out_dir in _scenarios_from(args):
