@@ -172,6 +172,8 @@ class FmuState:
 class FmuInstance:
     """One co-simulation instance of an FMU file, addressed by variable names."""
 
+    FMI = "fmi2"  # prefix of the FMI function names in errors (FmuInstance3: "fmi3")
+
     def __init__(self, path, instance_name: Optional[str] = None, *, echo_log: bool = False):
         self.path = Path(path)
         self.model_description = read_model_description(str(self.path))
@@ -288,7 +290,7 @@ class FmuInstance:
         self._call("fmi2EnterInitializationMode", self._fmu.enterInitializationMode)
 
     def exit_init(self) -> None:
-        self._call("fmi2ExitInitializationMode", self._fmu.exitInitializationMode)
+        self._call(f"{self.FMI}ExitInitializationMode", self._fmu.exitInitializationMode)
 
     def do_step(self, t: float, dt: float) -> None:
         """One communication step from t to t+dt (FmuError on discard/error/fatal)."""
@@ -300,7 +302,7 @@ class FmuInstance:
         self.time = t + dt
 
     def terminate(self) -> None:
-        self._call("fmi2Terminate", self._fmu.terminate)
+        self._call(f"{self.FMI}Terminate", self._fmu.terminate)
 
     def reset(self) -> None:
         """fmi2Reset: the instance as right after fmi2Instantiate, for another run without a new
@@ -317,13 +319,13 @@ class FmuInstance:
         other = _LIVE.get(self.instance_name)
         if other is not None and other is not self:
             raise ValueError(f"an FmuInstance named {self.instance_name!r} is already live; "
-                             "instance names must be unique (they route the FMU's log)")
+                             "instance names must be unique")
         _LIVE[self.instance_name] = self
         for st in list(self._states):
             self.free_state(st)
         self.messages.clear()
         self.time = None
-        self._call("fmi2Reset", self._fmu.reset)
+        self._call(f"{self.FMI}Reset", self._fmu.reset)
 
     def park(self) -> None:
         """Leave the registry of live names while unused (a parked instance gets no FMI call, so

@@ -75,7 +75,12 @@ def open_instance(path, instance_name: Optional[str] = None, *, echo_log: bool =
 
 
 class FmuInstance3(FmuInstance):
-    """One FMI 3.0 co-simulation instance of an FMU file, addressed by variable names."""
+    """One FMI 3.0 co-simulation instance of an FMU file, addressed by variable names.
+    exit_init, terminate and reset are FmuInstance's (fmpy's FMU3Slave has the same methods;
+    pythonfmu3's fmi3Reset builds a new object of the slave class, as pythonfmu 0.7's fmi2Reset
+    does)."""
+
+    FMI = "fmi3"
 
     def __init__(self, path, instance_name: Optional[str] = None, *, echo_log: bool = False):
         self.path = Path(path)
@@ -147,9 +152,6 @@ class FmuInstance3(FmuInstance):
         tolerance, start, stop = self._start
         self._call("fmi3EnterInitializationMode", self._fmu.enterInitializationMode, tolerance, start, stop)
 
-    def exit_init(self) -> None:
-        self._call("fmi3ExitInitializationMode", self._fmu.exitInitializationMode)
-
     def do_step(self, t: float, dt: float) -> None:
         """fmi3DoStep from t to t+dt (FmuError on discard/error/fatal or terminateSimulation)."""
         self.time = t
@@ -163,25 +165,6 @@ class FmuInstance3(FmuInstance):
                            [m for (_, _, m) in self.messages[n:]] + ["the FMU asked to terminate the simulation"],
                            status)
         self.time = t + dt
-
-    def terminate(self) -> None:
-        self._call("fmi3Terminate", self._fmu.terminate)
-
-    def reset(self) -> None:
-        """fmi3Reset (pythonfmu3 builds a new object of the slave class, as fmi2Reset does in 0.7)."""
-        if self._closed or not self._instantiated or self._fatal:
-            state = "closed" if self._closed else "not instantiated" if not self._instantiated else "fatal"
-            raise ValueError(f"FMU {self.instance_name!r} is {state}: it cannot be reset")
-        other = _LIVE.get(self.instance_name)
-        if other is not None and other is not self:
-            raise ValueError(f"an FmuInstance named {self.instance_name!r} is already live; "
-                             "instance names must be unique")
-        _LIVE[self.instance_name] = self
-        for st in list(self._states):
-            self.free_state(st)
-        self.messages.clear()
-        self.time = None
-        self._call("fmi3Reset", self._fmu.reset)
 
     # ------------------------------------------------------------------ values
 
