@@ -346,11 +346,14 @@ def check_start_values(plant: Mapping[str, object], *, t_stop: float, h: float, 
 
 
 # ----------------------------------------------------------------------------- campaigns, CLI
-def campaign_rows(spec) -> list[dict]:
+def campaign_rows(spec, *, lp_h: Optional[float] = None) -> list[dict]:
     """Per case of a campaign spec (orchestration.campaign.spec.CampaignSpec): its axes, feasible
     yes/no, the first instant that does not fit (channel, shortfall) and the least error forced,
     on the campaign's grid; the verdict counts the instants from t_settle on (the window its
-    convergence is judged on), the first instant reported is the first of the whole run."""
+    convergence is judged on), the first instant reported is the first of the whole run. With
+    lp_h [s], also the least error with foresight (orchestration.study.least_error) on that grid."""
+    from .least_error import least_error
+
     out = []
     for case in spec.cases():
         plant = {"form": "channel", **case.plant}  # the Scenario's default form (scenario.PLANT_FORM)
@@ -367,6 +370,9 @@ def campaign_rows(spec) -> list[dict]:
         row["least_error"] = r.least_error()
         row["least_slack"] = float(r.slack.min())
         row["summary"] = r.summary()
+        if lp_h is not None:
+            lp = least_error(plant_parameters(plant), t_stop=spec.t_stop, t_settle=spec.t_settle, h=lp_h)
+            row["lp"] = {"status": lp.status, "b": lp.b, "h": lp.h, "summary": lp.summary()}
         out.append(row)
     return out
 
@@ -376,7 +382,7 @@ def cmd_feasibility(args) -> int:
     from ..campaign.spec import load_spec
 
     spec = load_spec(args.spec)
-    rows = campaign_rows(spec)
+    rows = campaign_rows(spec, lp_h=args.least_error)
     if args.json:
         print(json.dumps(rows, indent=1, default=float))
         return 0
@@ -393,11 +399,15 @@ def cmd_feasibility(args) -> int:
                   f"{row['worst_shortfall']:.3g} {row['unit']}, {100 * row['fraction']:.0f} % of the instants; "
                   f"after t_settle {'fits' if row['feasible_after_settle'] else 'does not fit'}; "
                   f"forced error {forced_s or '~0'}")
+        if "lp" in row:
+            print(f"    {row['lp']['summary']}")
     return 0
 
 
 def register(subparsers) -> None:
     """Add the `feasibility` subcommand (cli.py wires it)."""
+    from ..cli import _ranged
+
     p = subparsers.add_parser(
         "feasibility", help="per case of a campaign spec: can the rotors produce the wrench exact tracking needs?",
         description="For each case of a campaign spec (a rotor plant: profile = 'flight'), the wrench that exact "
@@ -406,4 +416,8 @@ def register(subparsers) -> None:
                     "condition, not a sufficient one. No FMU runs.")
     p.add_argument("spec", help="campaign spec, e.g. campaigns/flight_rotor_loss.toml")
     p.add_argument("--json", action="store_true", help="one JSON record per case instead of text")
+    p.add_argument("--least-error", type=_ranged(float, "a number", lambda v: 0 < v <= 1, "(0, 1] s"), nargs="?", const=0.05, default=None, metavar="H",
+                   help="also the least error any controller could reach with foresight, after t_settle: a "
+                        "linear program on the plant linearised about exact tracking, inputs held for H s "
+                        "(default 0.05; 10-40 s per case where the rotors nearly suffice; each LP stops after 120 s)")
     p.set_defaults(func=cmd_feasibility)
