@@ -52,6 +52,10 @@ def _flight(**over) -> dict:
     return {**profiles.scenario("flight").plant_parameters(), **over}
 
 
+def _x500(**over) -> dict:
+    return {**profiles.scenario("x500").plant_parameters(), **over}
+
+
 def test_healthy_vehicle_tracks_with_zero_error():
     clean = _flight(**{f"b_amp_{i}": 0.0 for i in range(1, 7)}, **{f"d_amp_{i}": 0.0 for i in range(1, 7)},
                     **{f"rho_r_{j}": 1.0 for j in range(1, 5)})
@@ -59,11 +63,13 @@ def test_healthy_vehicle_tracks_with_zero_error():
     assert r.status == "ok" and r.b == pytest.approx(0.0, abs=1e-9)
 
 
-@pytest.mark.parametrize("rotors, below", [((0.7,) * 4, True), ((0.65,) * 4, False), ((0.6, 1.0, 1.0, 1.0), True)])
-def test_rotor_loss_verdicts_quoted_in_flight_md(rotors, below):
+@pytest.mark.parametrize("vehicle, rotors, below", [(_flight, (0.7,) * 4, True), (_flight, (0.65,) * 4, False),
+                                                     (_flight, (0.6, 1.0, 1.0, 1.0), True), (_x500, (0.7,) * 4, True)])
+def test_rotor_loss_verdicts_quoted_in_flight_md(vehicle, rotors, below):
     # docs/FLIGHT.md, robustness: every rotor at 0.7 and one rotor at 0.6 leave room under the
-    # 0.05 target with foresight (0.012, 0.028); every rotor at 0.65 does not (0.15)
-    plant = _flight(**{f"rho_r_{j + 1}": v for j, v in enumerate(rotors)})
+    # 0.05 target with foresight (0.012, 0.028), and so does the x500 with every rotor at 0.7
+    # (0.024); every rotor at 0.65 does not (0.15)
+    plant = vehicle(**{f"rho_r_{j + 1}": v for j, v in enumerate(rotors)})
     r = L.least_error(F.plant_parameters(plant), t_stop=20.0, t_settle=12.0)
     assert r.status == "ok"
     assert (r.b < 0.05) is below
