@@ -416,7 +416,8 @@ def register(subparsers) -> None:
                     "condition, not a sufficient one. No FMU runs.")
     p.add_argument("spec", help="campaign spec, e.g. campaigns/flight_rotor_loss.toml")
     p.add_argument("--json", action="store_true", help="one JSON record per case instead of text")
-    p.add_argument("--least-error", type=_ranged(float, "a number", lambda v: 0 < v <= 1, "(0, 1] s"), nargs="?", const=0.05, default=None, metavar="H",
+    step = _ranged(float, "a number", lambda v: 0 < v <= 1, "(0, 1] s")
+    p.add_argument("--least-error", type=step, nargs="?", const=0.05, default=None, metavar="H",
                    help="also the least error any controller could reach with foresight, after t_settle: a "
                         "linear program on the plant linearised about exact tracking, inputs held for H s "
                         "(default 0.05; 10-40 s per case where the rotors nearly suffice; each LP stops after 120 s)")
