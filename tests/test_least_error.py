@@ -35,16 +35,15 @@ def test_lp_finds_the_hand_optimum_of_a_forced_run():
     run = (t[:-1] >= 2.0) & (t[:-1] < 2.0 + D)
     lo = np.full((len(t) - 1, 1), -10.0)
     hi = np.where(run, -sigma, 10.0)[:, None]
-    C = np.array([[1.0, 0.0]])
-    status, b, x, _ = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), C, np.array([np.inf]))
+    status, b, x, _ = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), (0,), np.inf)
     assert status == "ok"
     assert b == pytest.approx(sigma * D ** 2 / 16, rel=0.02)
     assert np.abs(x[:, 0]).max() <= b * (1 + 1e-6)
     # watched only after the run: the plan recovers in between, nothing is forced
-    status, b, _, _ = L.min_max_lp(Ad, Bd, lo, hi, t >= 5.0, C, np.array([np.inf]))
+    status, b, _, _ = L.min_max_lp(Ad, Bd, lo, hi, t >= 5.0, (0,), np.inf)
     assert status == "ok" and b == pytest.approx(0.0, abs=1e-9)
     # a limit below what the run forces at every instant: no plan
-    status, b, _, _ = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), C, np.array([0.5 * sigma * D ** 2 / 16]))
+    status, b, _, _ = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), (0,), 0.5 * sigma * D ** 2 / 16)
     assert status == "infeasible" and b is None
 
 

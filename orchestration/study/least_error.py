@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -75,12 +75,12 @@ class LeastError:
 
 
 def min_max_lp(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndarray, watch: np.ndarray,
-               C: np.ndarray, limit: np.ndarray, *, time_limit: float = TIME_LIMIT
+               errors: Sequence[int], limit: float, *, time_limit: float = TIME_LIMIT
                ) -> tuple[str, Optional[float], Optional[np.ndarray], str]:
     """min b over inputs u_k in [lo_k, hi_k] and a free initial state, for x_{k+1} = Ad_k x_k +
-    Bd_k u_k (k = 0..N-2), subject to |C x_k| <= b where watch[k] and |C x_k| <= limit at every
-    k. Ad: (N-1, n, n); Bd: (N-1, n, m); lo, hi: (N-1, m); watch: (N,) bool; C: (p, n); limit:
-    (p,). HiGHS stops after time_limit [s]. Returns (status: 'ok', 'infeasible' or 'failed', b,
+    Bd_k u_k (k = 0..N-2), subject to |x_k[j]| <= b for j in errors where watch[k], and
+    |x_k[j]| <= limit at every k. Ad: (N-1, n, n); Bd: (N-1, n, m); lo, hi: (N-1, m); watch: (N,)
+    bool. HiGHS stops after time_limit [s]. Returns (status: 'ok', 'infeasible' or 'failed', b,
     x (N, n) or None, solver message)."""
     steps, n, m = Bd.shape
     N = steps + 1
@@ -99,21 +99,19 @@ def min_max_lp(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndarray, w
             blk_v.append(M[r, c])
     A_eq = sp.csr_matrix((np.concatenate(blk_v), (np.concatenate(blk_r), np.concatenate(blk_c))),
                          shape=(steps * n, nv))
-    # |C x_k| <= b at the watched instants: +-C x_k - b <= 0
+    # |x_k[j]| <= b at the watched instants: +-x_k[j] - b <= 0
     ks = np.flatnonzero(watch)
-    Cs = sp.csr_matrix(C)
+    Cs = sp.csr_matrix(np.eye(n)[list(errors)])
     rows = []
     for s in (1.0, -1.0):
-        sel = sp.kron(sp.identity(N, format="csr")[ks], s * Cs)  # (len(ks) p, N n)
+        sel = sp.kron(sp.identity(N, format="csr")[ks], s * Cs)  # (len(ks) len(errors), N n)
         rows.append(sp.hstack([sp.csr_matrix((sel.shape[0], steps * m)), sel,
                                -sp.csr_matrix(np.ones((sel.shape[0], 1)))]))
     A_ub = sp.vstack(rows).tocsr()
-    # |C x_k| <= limit at every instant: C is a selection here (rows of the identity), so bounds
+    # |x_k[j]| <= limit at every instant: bounds on those variables
     x_lo = np.full((N, n), -np.inf)
     x_hi = np.full((N, n), np.inf)
-    for r in range(C.shape[0]):
-        j = int(np.flatnonzero(C[r])[0])
-        x_lo[:, j], x_hi[:, j] = -limit[r], limit[r]
+    x_lo[:, list(errors)], x_hi[:, list(errors)] = -limit, limit
     bounds = np.vstack([np.column_stack([lo.ravel(), hi.ravel()]),
                         np.column_stack([x_lo.ravel(), x_hi.ravel()]), [[0.0, np.inf]]])
     c = np.zeros(nv)
@@ -186,10 +184,9 @@ def least_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: float 
     for k in range(steps):
         Ax, Bq = linearise(P, float(t[k]), X[k], feas.demand[k])
         Ad[k], Bd[k] = np.eye(N_STATE) + h * Ax, h * (Bq @ W)  # forward Euler
-    C = np.eye(N_STATE)[:6]  # the six tracking errors
     start = time.perf_counter()
     status, b, _, msg = min_max_lp(Ad, Bd, (feas.lo - feas.f)[:-1], (feas.hi - feas.f)[:-1], t >= t_settle,
-                                   C, np.full(6, limit), time_limit=time_limit)
+                                   range(6), limit, time_limit=time_limit)  # the six tracking errors
     seconds = time.perf_counter() - start
     if status == "ok":
         return LeastError("ok", b, limit, h, seconds, msg)
