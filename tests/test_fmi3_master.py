@@ -266,6 +266,41 @@ def test_fmu_manipulation_toolbox_container_runs_the_fmi3_pair(fmus, tmp_path):
     assert {h: r2[h] for h in r3} == r3
 
 
+EXIT_UNDER_ANOTHER_SPELLING = """
+import ctypes, os, shutil, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi3 import FMU3Slave
+md = read_model_description(sys.argv[1])
+d = str(extract(sys.argv[1]))
+s = FMU3Slave(guid=md.guid, unzipDirectory=d.rstrip("/") + "//", modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="left_alive")
+s.instantiate()
+shutil.rmtree(d)  # as fmpy does after a run; the library stays loaded
+registry = next(m for k, m in sys.modules.items() if k.startswith("_fmubuild3_bundles_"))
+(path,) = registry.exit_guard_paths
+try:
+    ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_NOW)
+    by_path = True
+except OSError:
+    by_path = False
+print("by path", by_path, "by the loader's name", registry.loaded_name(path) == d.rstrip("/") + "//binaries/x86_64-linux/"
+      + md.coSimulation.modelIdentifier + ".so")
+"""
+
+
+def test_exit_release_finds_a_binary_loaded_under_another_spelling(fmus):
+    """fmu-manipulation-toolbox's FMI 3.0 container loads the embedded binaries as
+    '.../resources//00/binaries/...', and fmpy deletes the extracted files before exit. A
+    dlopen(RTLD_NOLOAD) by the shim's spelling of the path then misses the loaded library, the
+    PyState was not released before the C destructors, and `fmpy simulate` of the container
+    aborted at exit ("corrupted double-linked list") in 17 of 20 runs from a shell. The release
+    looks the library up by the loader's own name; the process exits cleanly."""
+    proc = subprocess.run([sys.executable, "-c", EXIT_UNDER_ANOTHER_SPELLING, str(fmu_path3(PLANT, fmus))],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "by path False by the loader's name True" in proc.stdout, proc.stdout
+
+
 def test_cli_simulate_fmi3_refused_parameter_is_bad_input_named_by_the_fmu(fmus, tmp_path):
     p = _quadfmu("--fmu-dir", str(fmus), "simulate", "--fmi", "3", "--profile", "paper", "--stop-time", "0.01",
                  "--set", "controller.mu_1=2", "--no-plots", "--quiet", "-o", str(tmp_path))

@@ -39,9 +39,9 @@ import pythonfmu
 import pythonfmu3
 from pythonfmu3 import FmuBuilder
 
-from .fmubuild import _IGNORE, HASH_ARCNAME, PathLike, _rewrite_zip, source_hash, stored_hash
+from .fmubuild import _IGNORE, EXIT_GUARD, HASH_ARCNAME, PathLike, _rewrite_zip, source_hash, stored_hash
 
-BUILD_FORMAT = "fmubuild3-1"
+BUILD_FORMAT = "fmubuild3-2"
 GENERATION_TOOL = (f"PythonFMU3 {pythonfmu3.__version__} + quadfmu orchestration/fmi/fmubuild3.py "
                    f"({BUILD_FORMAT})")
 SUFFIX = "_fmi3"  # file and shim-module name suffix: QuadrotorPlant_fmi3.fmu
@@ -172,16 +172,7 @@ def _guard_exit():
     paths.add(_os.path.realpath(binary))
 
 
-_EXIT_GUARD = '''
-def release_py_states(paths):
-    import ctypes, os
-    for path in sorted(paths):
-        try:
-            lib = ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_NOW)
-        except OSError:
-            continue  # unloaded already: its destructors ran in the safe order
-        lib.finalizePythonInterpreter()
-'''
+_EXIT_GUARD = '''{exit_guard}'''
 
 _entry = _registry().entries.get(_KEY)
 if _entry is None:
@@ -256,7 +247,8 @@ def build_fmu3(*, model_name: str, adapter: str, packages: Sequence[PathLike], d
             model_name=model_name, module_name=script_module, packages=pkg_names, adapter=adapter,
             adapter_module=module_name, adapter_class=class_name, source_hash=digest,
             registry=_REGISTRY, pythonfmu3_version=pythonfmu3.__version__,
-            entry_base={"CoSimulation": "Fmi3Slave", "ModelExchange": "Fmi3SlaveBase"}[interface]))
+            entry_base={"CoSimulation": "Fmi3Slave", "ModelExchange": "Fmi3SlaveBase"}[interface],
+            exit_guard=EXIT_GUARD))
         built = FmuBuilder.build_FMU(script, dest=out, project_files=[stage / n for n in pkg_names],
                                      needsExecutionTool=True, canBeInstantiatedOnlyOncePerProcess=False,
                                      canHandleVariableCommunicationStepSize=True)
