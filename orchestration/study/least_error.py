@@ -39,14 +39,14 @@ from scipy.optimize import linprog
 from controller_fmu.reference import paper_reference
 from fmu_common.accel import python_function
 from plant_fmu import kernels as K
-from plant_fmu.parameters import PlantParameters
+from plant_fmu.parameters import N_ROTORS, PlantParameters
 
 from . import feasibility as F
 
 _derivative = python_function(K.derivative)
 
-N_STATE = 12
-N_ROTOR = 4
+N_STATE = 12  # the plant's states (scenario.STATES)
+N_WRENCH = 4  # tau_T, tau_phi, tau_theta, tau_psi
 _EPS = 1e-6  # step of the central differences (states in rad, m, rad/s, m/s; inputs in N, N m)
 _PRUNE = 1e-9  # matrix entries below this are dropped (roundoff of the central differences)
 TIME_LIMIT = 120.0  # s, HiGHS gives up after this (cases far outside the rotors' range can stall it)
@@ -151,13 +151,13 @@ def linearise(P, t: float, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np
     """(d rhs/dx (12 x 12), d rhs/dq (12 x 4)) of the plant's eq. (1)-(3) at (t, x, q), q the
     wrench (tau_T, tau_phi, tau_theta, tau_psi), by central differences."""
     Ax = np.empty((N_STATE, N_STATE))
-    Bq = np.empty((N_STATE, 4))
+    Bq = np.empty((N_STATE, N_WRENCH))
     for j in range(N_STATE):
         e = np.zeros(N_STATE)
         e[j] = _EPS
         Ax[:, j] = (_rhs(P, t, x + e, q) - _rhs(P, t, x - e, q)) / (2 * _EPS)
-    for j in range(4):
-        e = np.zeros(4)
+    for j in range(N_WRENCH):
+        e = np.zeros(N_WRENCH)
         e[j] = _EPS
         Bq[:, j] = (_rhs(P, t, x, q + e) - _rhs(P, t, x, q - e)) / (2 * _EPS)
     return Ax, Bq
@@ -180,7 +180,7 @@ def least_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: float 
     W = F._wrench_map(p)
     steps = len(t) - 1
     Ad = np.empty((steps, N_STATE, N_STATE))
-    Bd = np.empty((steps, N_STATE, N_ROTOR))
+    Bd = np.empty((steps, N_STATE, N_ROTORS))
     for k in range(steps):
         Ax, Bq = linearise(P, float(t[k]), X[k], feas.demand[k])
         Ad[k], Bd[k] = np.eye(N_STATE) + h * Ax, h * (Bq @ W)  # forward Euler
