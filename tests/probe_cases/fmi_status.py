@@ -51,10 +51,9 @@ def ignore(call):
 
 
 def set_and_free(fmu, state):
-    """fmi2SetFMUstate, then fmi2FreeFMUstate of the state whatever the set returned. (A host
-    that frees the instance with such a state still alive and then instantiates the FMU again
-    was seen to abort at exit, with these FMUs and the ones before fmu_common.errors.FmiGuard
-    alike: README, "What a host sees on bad input".)"""
+    """fmi2SetFMUstate, then fmi2FreeFMUstate of the state whatever the set returned. (The case
+    set_state_garbage_left_alive is the host that never frees it: README, "What a host sees on
+    bad input".)"""
     try:
         fmu.setFMUstate(state)
     finally:
@@ -147,6 +146,9 @@ CASES = [
     _case("set_state_garbage", "fmi2SetFMUstate with a state deserialized from garbage bytes",
           r"fmi2SetFMUstate returned fmi2Fatal", r"JSONDecodeError", "EventTriggeredController",
           "lambda f, vr: set_and_free(f, f.deSerializeFMUstate(b'garbage'))"),
+    _case("set_state_garbage_left_alive", "fmi2SetFMUstate with a garbage state the host never frees, "
+          "then a new instance", r"fmi2SetFMUstate returned fmi2Fatal", r"JSONDecodeError",
+          "EventTriggeredController", "lambda f, vr: f.setFMUstate(f.deSerializeFMUstate(b'garbage'))"),
     _case("set_state_foreign", "fmi2SetFMUstate with the plant's state in the controller",
           r"fmi2SetFMUstate returned fmi2Fatal", r"a state of 'quadfmu\.QuadrotorPlant', not of "
           r"'quadfmu\.EventTriggeredController'", "EventTriggeredController",
