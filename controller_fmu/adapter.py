@@ -94,6 +94,7 @@ PARAMETER_DOCS = {
     "dob_lead": ("s", "prediction horizon of the fed-forward disturbance estimate, d_hat + dob_lead d_hat'", CHANNELS),
     "dob_tau": ("s", "actuator time constant in the disturbance observer's model (0: no lag)"),
     "u_switch": (_FORCE, "switching threshold: the trigger's relative band and eq. (15)'s inflation count |u| only up to u_switch (0: off)", CHANNELS),
+    "band_share": ("1", "share of mu the trigger's relative band uses, in [0, 1]; eq. (15)'s inflation keeps 1 + mu (1: eqs. 16/27)", CHANNELS),
 }
 
 _MEAS = CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)

@@ -56,9 +56,9 @@ N_SAMPLE = 20
 
 # --- parameters: per-channel vectors (6 entries each; k2, l2, h use the first 3), then scalars
 _VECTORS = ("R", "L1", "L2", "p1", "p2", "q1", "q2", "r1", "r2", "k1", "l1", "mu", "kappa", "s1", "s2",
-            "g_i", "g_rho", "k2", "l2", "h", "u_max", "dob_wn", "dob_lead", "u_switch")
+            "g_i", "g_rho", "k2", "l2", "h", "u_max", "dob_wn", "dob_lead", "u_switch", "mu_band")
 (_R, _L1, _L2, _P1, _P2, _Q1, _Q2, _R1, _R2, _K1, _L1A, _MU, _KAPPA, _S1, _S2,
- _GI, _GRHO, _K2, _L2A, _H, _UMAX, _DOB, _DLEAD, _USW) = (6 * k for k in range(len(_VECTORS)))
+ _GI, _GRHO, _K2, _L2A, _H, _UMAX, _DOB, _DLEAD, _USW, _MUB) = (6 * k for k in range(len(_VECTORS)))
 _SC = 6 * len(_VECTORS)
 (_N, _MG, _FLOOR, _TILT, _RD, _L1D, _L2D, _WIDTH, _SCHEME, _TRIGGER, _ATTSRC, _NSUB, _NC) = range(_SC, _SC + 13)
 # flight profile: scalars, then the rotor geometry (x_j, y_j, spin_j of the four rotors)
@@ -80,7 +80,8 @@ def pack_parameters(p: ControllerParameters) -> list[float]:
            "k1": p.k1, "l1": p.l1, "mu": p.mu, "kappa": p.kappa, "s1": p.s1, "s2": p.s2, "g_i": p.g_i,
            "g_rho": tuple(g * r for g, r in zip(p.g_i, p.rho_c)), "k2": p.k2, "l2": p.l2, "h": p.h,
            "u_max": p.u_max, "dob_wn": p.dob_wn, "dob_lead": p.dob_lead,
-           "u_switch": tuple(x if x > 0 else math.inf for x in p.u_switch)}
+           "u_switch": tuple(x if x > 0 else math.inf for x in p.u_switch),
+           "mu_band": tuple(m * k for m, k in zip(p.mu, p.band_share))}
     P = []
     for name in _VECTORS:
         v = [float(x) for x in vec[name]]
@@ -354,12 +355,13 @@ def trigger(P, i, u_a, always, ob, ev):
     feed-forward: that share is what the (1 + mu) of eq. (15) inflates, and a feed-forward that
     carries a bias or a loss of effectiveness would otherwise widen the band around it. With
     u_switch_i the relative share counts |base| only up to u_switch_i (Xing et al.'s switching
-    threshold): a large transient command no longer widens the band with it."""
+    threshold): a large transient command no longer widens the band with it. The band's relative
+    share is band_share_i mu_i (mu_band), the law's inflation stays mu_i."""
     beta = ob[O_BETA + i]
     base = u_a[i]
     if P[_MUBASE] == FEEDBACK:
         base = u_a[i] - ob[O_FF + i]
-    fire = always or fires_on(beta, u_a[i], min(abs(base), P[_USW + i]), P[_MU + i], P[_S2 + i])
+    fire = always or fires_on(beta, u_a[i], min(abs(base), P[_USW + i]), P[_MUB + i], P[_S2 + i])
     ev[i] = fire
     ob[O_UA + i] = beta if fire else u_a[i]
 

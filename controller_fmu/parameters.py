@@ -145,6 +145,12 @@ class ControllerParameters:
     # mu_i u_switch_i + s2_i; eq. (15)'s inflation follows it, beta = -(a + mu_i sat(a, u_switch_i))
     # with a the bracket that (1 + mu_i) multiplies. 0: off, eqs. (15), (16)/(27)
     u_switch: tuple[float, ...] = field(default=_rep(0.0))  # N (N m for psi)
+    # share of mu_i that the trigger's relative band uses: the band is band_share_i mu_i |base| + s2_i
+    # while eq. (15)'s inflation keeps (1 + mu_i). The held input then satisfies
+    # w = (1 + lambda1 band_share_i mu_i) u + lambda2 s2_i, |lambda| <= 1, and the step of the
+    # proof that needs (1 + mu_i)/(1 + lambda1 band_share_i mu_i) >= 1 still holds. So the band can
+    # be narrowed without lowering the law's gain, which mu_i itself is part of. 1: eqs. (16)/(27)
+    band_share: tuple[float, ...] = field(default=_rep(1.0))  # 1
 
     def __post_init__(self) -> None:
         validate(self)
@@ -223,5 +229,7 @@ def validate(c: ControllerParameters) -> None:
         _check(f"dob_lead_{i}", x, x >= 0, "[0, inf)")
     for i, x in enumerate(c.u_switch, start=1):
         _check(f"u_switch_{i}", x, x >= 0, "[0, inf) (0: off)")
+    for i, x in enumerate(c.band_share, start=1):
+        _check(f"band_share_{i}", x, 0 <= x <= 1, "[0, 1] (1: eqs. (16)/(27))")
     _check("dob_tau", c.dob_tau, math.isfinite(c.dob_tau) and c.dob_tau >= 0, "[0, inf) (0: no lag)")
     _check("t_ramp", c.t_ramp, math.isfinite(c.t_ramp) and c.t_ramp >= 0, "[0, inf) (0: off)")

@@ -178,7 +178,9 @@ def test_shaped_start_is_continuous_and_joins_the_reference():
                                         ("u_max", (math.nan,) * 6), ("dob_wn", (-1.0,) * 6),
                                         ("dob_wn", (math.inf,) * 6), ("dob_lead", (0.0, -0.1, 0, 0, 0, 0)),
                                         ("dob_tau", -0.01), ("dob_tau", math.inf), ("mu_base", "beta"),
-                                        ("u_switch", (0.0, 0.0, 0.0, -0.3, 0.3, 0.3)), ("u_switch", (math.inf,) * 6)])
+                                        ("u_switch", (0.0, 0.0, 0.0, -0.3, 0.3, 0.3)), ("u_switch", (math.inf,) * 6),
+                                        ("band_share", (1.0, 1.5, 1.0, 1.0, 1.0, 1.0)), ("band_share", (-0.1,) * 6),
+                                        ("band_share", (math.nan,) * 6)])
 def test_new_parameters_validated(name, value):
     """Bad values are a ValueError naming the parameter, the value and the valid range."""
     with pytest.raises(ValueError, match=rf"{name}(_\d)? = .* is outside the valid range"):
@@ -251,14 +253,17 @@ def test_dob_actuator_lag_model():
 _dob_estimate = python_function(K.dob_estimate)
 
 
-@pytest.mark.parametrize("mu_base,u_switch", [("u_a", 0.0), ("feedback", 0.0), ("feedback", 0.05)])
-def test_mu_base_and_u_switch_are_the_trigger_condition(mu_base, u_switch):
+@pytest.mark.parametrize("mu_base,u_switch,share", [("u_a", 0.0, 1.0), ("feedback", 0.0, 1.0),
+                                                    ("feedback", 0.05, 1.0), ("feedback", 0.0, 0.4)])
+def test_mu_base_and_u_switch_are_the_trigger_condition(mu_base, u_switch, share):
     """Open loop with an observer on every channel: each sample's events are exactly
-    |beta - u_a| >= mu min(|base|, D) + s2 with the u_a held before it, base = u_a (eq. 16) or
-    u_a - u_ff (u_ff = -d_hat/(g rho_c), the observer's feed-forward), D = u_switch (inf when 0);
-    the other choice (the other base; without the cap) decides differently at some sample."""
+    |beta - u_a| >= share mu min(|base|, D) + s2 with the u_a held before it, base = u_a (eq. 16)
+    or u_a - u_ff (u_ff = -d_hat/(g rho_c), the observer's feed-forward), D = u_switch (inf when
+    0), share = band_share; the other choice (the whole mu; without the cap; the other base)
+    decides differently at some sample."""
     p = ControllerParameters(dob_wn=(20.0, 20.0, 5.0, 10.0, 12.0, 12.0), beta_form="linear",
-                             mu=(0.3,) * 6, mu_base=mu_base, u_switch=(u_switch,) * 6)
+                             mu=(0.3,) * 6, mu_base=mu_base, u_switch=(u_switch,) * 6,
+                             band_share=(share,) * 6)
     c = Controller(p)
     P = K.pack_parameters(p)
     eta = (0.05, -0.05, 0.5, 0.3, 0.2, -0.2)
@@ -274,9 +279,11 @@ def test_mu_base_and_u_switch_are_the_trigger_condition(mu_base, u_switch):
             ff = np.array([-_dob_estimate(P, X, i, eta_dot[i]) / (p.g_i[i] * p.rho_c[i]) for i in range(6)])
             gap = np.abs(np.asarray(out.beta) - held)
             base = np.abs(held - ff) if mu_base == "feedback" else np.abs(held)
-            on = gap >= np.array(p.mu) * np.minimum(base, D) + np.array(p.s2)
+            on = gap >= share * np.array(p.mu) * np.minimum(base, D) + np.array(p.s2)
             assert np.array_equal(out.events, on), (k, out.events)
-            if u_switch > 0:
+            if share < 1:
+                other = np.minimum(base, D)  # the whole mu
+            elif u_switch > 0:
                 other = base  # without the cap
             else:  # the other base
                 other = np.abs(held) if mu_base == "feedback" else np.abs(held - ff)
@@ -309,6 +316,37 @@ def test_u_switch_caps_the_inflation_of_eq_15(beta_form, channels):
         np.testing.assert_allclose(b[1][ch], -(a + mu * np.clip(a, -D, D))[ch], rtol=1e-12, atol=1e-12)
         seen |= set(np.abs(a[ch]) > D)
     assert seen == {True, False}
+
+
+def test_band_share_narrows_the_band_not_the_law():
+    """band_share changes which samples transmit, never the law: at the same state beta is the
+    same to the bit with band_share 0.2 or 1 (mu 0.3, so (1 + mu) inflates both). With band_share 0
+    and a negligible s2, the event-triggered controller is the time-triggered one: fed the same
+    measurements open loop, its held inputs and laws agree to 1e-9 over 2 s."""
+    ref, ref_dot = paper_reference(0.0)
+    eta = (0.05, -0.05, 0.5, 0.3, 0.2, -0.2)
+    b = [np.asarray(Controller(ControllerParameters(mu=(0.3,) * 6, band_share=(k,) * 6))
+                    .evaluate(0.0, eta, (0.0,) * 6, ref, ref_dot).beta) for k in (1.0, 0.2)]
+    assert np.array_equal(b[0], b[1])
+    flight = dict(beta_form="linear", mu=(0.3,) * 6, dob_wn=(20.0, 20.0, 5.0, 10.0, 12.0, 12.0))
+    runs = {}
+    for trigger in ("event", "time"):
+        c = Controller(ControllerParameters(**flight, trigger=trigger, band_share=(0.0,) * 6, s2=(1e-12,) * 6,
+                                            s1=(0.5,) * 6))
+        ua, beta = [], []
+        for k in range(400):
+            t = k * 0.005
+            r, rd = paper_reference(t)
+            eta_k = (0.05 * math.cos(t), -0.05, 0.5 + 0.1 * t, 0.3, 0.2 * math.sin(t), -0.2)
+            eta_dot = (-0.05 * math.sin(t), 0.0, 0.1, 0.0, 0.2 * math.cos(t), 0.0)
+            out = c.evaluate(t, eta_k, eta_dot, r, rd)
+            c.commit(out)
+            c.advance(t, 0.005, out)
+            ua.append(np.array(c.u_a))
+            beta.append(np.asarray(out.beta))
+        runs[trigger] = (np.array(ua), np.array(beta))
+    for got, want in zip(runs["event"], runs["time"]):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
 
 
 def test_mu_base_feedback_keeps_the_offset_out_of_the_band():
