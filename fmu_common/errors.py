@@ -179,39 +179,43 @@ def _then(entry, after):
     return done
 
 
-def _not_failed(slave, call: str) -> None:
-    if slave._failure is not None:
-        raise FmiRefusal(f"{call} after an earlier refusal ({slave._failure}); "
-                         "the instance must be freed or reset")
+def lifecycle_checks(fmi: str, instantiate: str, step_phase: str) -> dict:
+    """The checks before the lifecycle calls of one FMI version, by slave method name. fmi: the
+    calls' prefix ("fmi2", "fmi3"); instantiate: its instantiate call; step_phase: where its
+    fmiXDoStep is valid. fmu_common/fmi3.py uses them for FMI 3.0."""
+
+    def not_failed(slave, call: str) -> None:
+        if slave._failure is not None:
+            raise FmiRefusal(f"{call} after an earlier refusal ({slave._failure}); "
+                             "the instance must be freed or reset")
+
+    def check_enter(slave, *_):
+        if slave._phase != INSTANTIATED:
+            raise FmiRefusal(f"{fmi}EnterInitializationMode in the {slave._phase} phase "
+                             f"(valid only once, after {instantiate})")
+
+    def check_exit(slave, *_):
+        not_failed(slave, f"{fmi}ExitInitializationMode")
+        if slave._phase not in (INSTANTIATED, INITIALIZATION):
+            raise FmiRefusal(f"{fmi}ExitInitializationMode in the {slave._phase} phase "
+                             "(valid only once, in initialization mode)")
+
+    def check_step(slave, current_time, step_size):
+        not_failed(slave, f"{fmi}DoStep")
+        if slave._phase != STEP:
+            raise FmiRefusal(f"{fmi}DoStep in the {slave._phase} phase (valid only {step_phase})")
+        if not math.isfinite(current_time):
+            raise FmiRefusal(f"{fmi}DoStep: currentCommunicationPoint = {current_time!r} is not finite")
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            raise FmiRefusal(f"{fmi}DoStep: communicationStepSize = {step_size!r} is outside the valid "
+                             "range (0, inf)")
+
+    return {"enter_initialization_mode": check_enter, "exit_initialization_mode": check_exit,
+            "do_step": check_step}
 
 
-def _check_enter(slave, *_):
-    if slave._phase not in (INSTANTIATED,):
-        raise FmiRefusal(f"fmi2EnterInitializationMode in the {slave._phase} phase "
-                         "(valid only once, after fmi2Instantiate)")
-
-
-def _check_exit(slave, *_):
-    _not_failed(slave, "fmi2ExitInitializationMode")
-    if slave._phase not in (INSTANTIATED, INITIALIZATION):
-        raise FmiRefusal(f"fmi2ExitInitializationMode in the {slave._phase} phase "
-                         "(valid only once, in initialization mode)")
-
-
-def _check_step(slave, current_time, step_size):
-    _not_failed(slave, "fmi2DoStep")
-    if slave._phase != STEP:
-        raise FmiRefusal(f"fmi2DoStep in the {slave._phase} phase (valid only after "
-                         "fmi2ExitInitializationMode and before fmi2Terminate)")
-    if not math.isfinite(current_time):
-        raise FmiRefusal(f"fmi2DoStep: currentCommunicationPoint = {current_time!r} is not finite")
-    if not (math.isfinite(step_size) and step_size > 0.0):
-        raise FmiRefusal(f"fmi2DoStep: communicationStepSize = {step_size!r} is outside the valid "
-                         "range (0, inf)")
-
-
-_CHECKS = {"enter_initialization_mode": _check_enter, "exit_initialization_mode": _check_exit,
-           "do_step": _check_step}
+_CHECKS = lifecycle_checks("fmi2", "fmi2Instantiate", "after fmi2ExitInitializationMode and before fmi2Terminate")
+_check_step = _CHECKS["do_step"]  # _entry's fast path for fmi2DoStep
 
 
 def _to(phase):

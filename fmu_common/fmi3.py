@@ -24,14 +24,13 @@ Stdlib + pythonfmu3 only: this file is bundled inside the FMUs (the FMI 2.0 ones
 from __future__ import annotations
 
 import inspect
-import math
 from dataclasses import dataclass
 from typing import Callable, Iterable, Optional, Tuple
 
 from pythonfmu3 import Boolean, Dimension, Float64, Int32, String, Unit
 from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
 
-from .errors import INITIALIZATION, INSTANTIATED, STEP, TERMINATED, FmiRefusal, _entry, _then, _to
+from .errors import _AFTER, INITIALIZATION, INSTANTIATED, _entry, _then, lifecycle_checks
 from .variables import Var, _make_setter, base_unit_exponents
 
 # The slave methods pythonfmu3 0.3.4 calls on an instance (PySlaveInstance.cpp), and their FMI call.
@@ -61,41 +60,8 @@ TIME = "time"  # the independent variable FMI 3.0 requires
 
 # ------------------------------------------------------------------ lifecycle guard
 
-def _not_failed(slave, call: str) -> None:
-    if slave._failure is not None:
-        raise FmiRefusal(f"{call} after an earlier refusal ({slave._failure}); "
-                         "the instance must be freed or reset")
-
-
-def _check_enter(slave, *_):
-    if slave._phase != INSTANTIATED:
-        raise FmiRefusal(f"fmi3EnterInitializationMode in the {slave._phase} phase "
-                         "(valid only once, after fmi3InstantiateCoSimulation)")
-
-
-def _check_exit(slave, *_):
-    _not_failed(slave, "fmi3ExitInitializationMode")
-    if slave._phase not in (INSTANTIATED, INITIALIZATION):
-        raise FmiRefusal(f"fmi3ExitInitializationMode in the {slave._phase} phase "
-                         "(valid only once, in initialization mode)")
-
-
-def _check_step(slave, current_time, step_size):
-    _not_failed(slave, "fmi3DoStep")
-    if slave._phase != STEP:
-        raise FmiRefusal(f"fmi3DoStep in the {slave._phase} phase (valid only in step mode: after "
-                         "fmi3ExitInitializationMode and before fmi3Terminate)")
-    if not math.isfinite(current_time):
-        raise FmiRefusal(f"fmi3DoStep: currentCommunicationPoint = {current_time!r} is not finite")
-    if not (math.isfinite(step_size) and step_size > 0.0):
-        raise FmiRefusal(f"fmi3DoStep: communicationStepSize = {step_size!r} is outside the valid "
-                         "range (0, inf)")
-
-
-_CHECKS = {"enter_initialization_mode": _check_enter, "exit_initialization_mode": _check_exit,
-           "do_step": _check_step}
-_AFTER = {"enter_initialization_mode": _to(INITIALIZATION), "exit_initialization_mode": _to(STEP),
-          "terminate": _to(TERMINATED)}
+_CHECKS = lifecycle_checks("fmi3", "fmi3InstantiateCoSimulation",
+                           "in step mode: after fmi3ExitInitializationMode and before fmi3Terminate")
 
 
 class Fmi3Guard:

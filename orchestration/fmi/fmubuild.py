@@ -28,6 +28,7 @@ import importlib
 import shutil
 import sys
 import tempfile
+import textwrap
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -40,7 +41,7 @@ PathLike = Union[str, Path]
 
 # Bump when the post-processing or the shim changes: it is part of the source
 # hash, so existing FMUs then count as stale.
-BUILD_FORMAT = "fmubuild-5"
+BUILD_FORMAT = "fmubuild-6"
 GENERATION_TOOL = f"PythonFMU {pythonfmu.__version__} + quadfmu orchestration/fmi/fmubuild.py ({BUILD_FORMAT})"
 HASH_ARCNAME = "resources/source_hash.txt"
 
@@ -80,6 +81,120 @@ def release_py_states(paths):
             continue  # unloaded already: its destructors ran in the safe order
         ctypes.CDLL(name, mode=os.RTLD_NOLOAD | os.RTLD_NOW).finalizePythonInterpreter()
 '''
+
+# The shim code both templates share (fmubuild3.py too). It is inserted as it is (not through
+# str.format), indented to where the template puts it, and uses the shim's _sys, _os, _HERE,
+# _PACKAGES, _ADAPTER_MODULE, _ADAPTER_CLASS, _REGISTRY and _EXIT_GUARD.
+SHIM_COMMON = r'''
+def _is_bundled(name):
+    return name.partition(".")[0] in _PACKAGES
+
+
+def _registry():
+    """The registry in sys.modules: the entries by (model name, source hash), and the exit guard."""
+    registry = _sys.modules.get(_REGISTRY)
+    if registry is None:
+        import types
+        registry = types.ModuleType(_REGISTRY, "FMU entry classes and their private modules by "
+                                    "(model name, source hash): orchestration/fmi/fmubuild.py")
+        registry.entries = {}
+        _sys.modules[_REGISTRY] = registry
+    return registry
+
+
+def _private_import():
+    """Import the adapter with the bundled packages resolved from _HERE only, then put the host's
+    sys.modules and sys.path back as they were. Returns the adapter class and the private modules."""
+    import importlib
+    import importlib.abc
+    import importlib.machinery
+
+    class _BundleFinder(importlib.abc.MetaPathFinder):
+        """Ahead of every other finder (setuptools' editable-install finders sit on sys.meta_path
+        before PathFinder)."""
+
+        def find_spec(self, fullname, path=None, target=None):
+            if not _is_bundled(fullname):
+                return None
+            parts = fullname.split(".")
+            spec = importlib.machinery.PathFinder.find_spec(fullname, [_os.path.join(_HERE, *parts[:-1])])
+            if spec is None:
+                raise ModuleNotFoundError(f"{fullname} is not bundled in {_HERE}", name=fullname)
+            return spec
+
+    saved_modules = {k: v for k, v in _sys.modules.items() if _is_bundled(k)}
+    saved_path = list(_sys.path)
+    finder = _BundleFinder()
+    for k in saved_modules:
+        del _sys.modules[k]
+    _sys.path.insert(0, _HERE)
+    _sys.meta_path.insert(0, finder)
+    try:
+        module = importlib.import_module(_ADAPTER_MODULE)
+        origin = _os.path.abspath(module.__file__)
+        if not origin.startswith(_HERE + _os.sep):
+            raise ImportError(f"{_ADAPTER_MODULE} was loaded from {origin}, not from {_HERE}")
+        adapter = getattr(module, _ADAPTER_CLASS)
+        private = {k: v for k, v in _sys.modules.items() if _is_bundled(k)}
+    finally:
+        _sys.meta_path.remove(finder)
+        for k in [k for k in _sys.modules if _is_bundled(k)]:
+            del _sys.modules[k]
+        _sys.modules.update(saved_modules)
+        _sys.path[:] = saved_path
+        for k in [k for k in _sys.path_importer_cache
+                  if isinstance(k, str) and (k == _HERE or k.startswith(_HERE + _os.sep))]:
+            del _sys.path_importer_cache[k]
+    return adapter, private
+
+
+def _forget_loader_traces(module_name, namespace):
+    """Undo what the loader leaves in the host: this module in sys.modules (the next instance,
+    perhaps of another build of this FMU, imports afresh) and this folder on sys.path. Only when
+    the loader imported this module (namespace is its dict): FmuBuilder runs the file at build
+    time without it and removes its folder itself. Returns whether it did."""
+    module = _sys.modules.get(module_name)
+    if getattr(module, "__dict__", None) is not namespace:
+        return False
+    del _sys.modules[module_name]
+    for i, entry in enumerate(_sys.path):
+        if isinstance(entry, str) and _os.path.normpath(entry) == _HERE:
+            del _sys.path[i]
+            break
+    _sys.path_importer_cache.pop(_HERE, None)
+    return True
+
+
+def _guard_exit(binary):
+    """pythonfmu 0.7 and pythonfmu3 keep their PyState in a static shared_ptr that two destructors
+    release: a C++ static destructor and the library's __attribute__((destructor))
+    (PySlaveInstance.cpp, finalizePythonInterpreter). At dlclose they run in a safe order. But
+    when the process exits with the library still loaded (an instance never freed), exit() runs
+    the static destructor first and the other one then writes into the freed block (valgrind:
+    "invalid read of size 4 in finalizePythonInterpreter, 8 bytes inside a block of size 128
+    free'd by __run_exit_handlers"): a corrupted heap and, at times, SIGABRT at exit. Releasing
+    the binary's PyState while Python shuts down leaves both destructors nothing to do. Only in a
+    Python host on Linux: where pythonfmu started the interpreter itself, its PyState thread runs
+    Py_Finalize (and with it this) from inside dlclose, and a dlopen there would deadlock."""
+    if not _sys.platform.startswith("linux") or not getattr(_sys, "orig_argv", None):
+        return
+    registry = _registry()
+    paths = getattr(registry, "exit_guard_paths", None)
+    if paths is None:
+        import atexit
+        paths = registry.exit_guard_paths = set()
+        # compiled into the registry, not this module: a function of this module would keep its
+        # namespace alive
+        exec(_EXIT_GUARD, registry.__dict__)
+        atexit.register(registry.release_py_states, paths)
+    paths.add(_os.path.realpath(binary))
+'''
+
+
+def shim_common(indent: str = "") -> str:
+    """SHIM_COMMON indented for a template's {common}."""
+    return textwrap.indent(SHIM_COMMON.strip("\n"), indent)
+
 
 _SHIM_TEMPLATE = r"""# Generated by orchestration/fmi/fmubuild.py for model {model_name!r} -- do not edit.
 #
@@ -124,122 +239,36 @@ _REGISTRY = {registry!r}
 _HERE = _os.path.dirname(_os.path.abspath(__file__))
 
 if locals() is globals():  # imported: by fmi2Instantiate (step 2) or by FmuBuilder at build time
-    import importlib as _importlib
-    import importlib.abc as _importlib_abc
-    import importlib.machinery as _machinery
-
     _PACKAGES = {packages!r}
     _ADAPTER_MODULE = {adapter_module!r}
     _ADAPTER_CLASS = {adapter_class!r}
     _GIVE_BACK_GLOBALS_REF = {give_back_ref!r}  # built with pythonfmu {pythonfmu_version}: see step 3
 
-    def _is_bundled(name):
-        return name.partition(".")[0] in _PACKAGES
-
-    class _BundleFinder(_importlib_abc.MetaPathFinder):
-        '''Resolve the bundled packages from _HERE only, ahead of any other finder
-        (setuptools' editable-install finders sit on sys.meta_path before PathFinder).'''
-
-        def find_spec(self, fullname, path=None, target=None):
-            if not _is_bundled(fullname):
-                return None
-            parts = fullname.split(".")
-            spec = _machinery.PathFinder.find_spec(fullname, [_os.path.join(_HERE, *parts[:-1])])
-            if spec is None:
-                raise ModuleNotFoundError(f"{{fullname}} is not bundled in {{_HERE}}", name=fullname)
-            return spec
-
-    def _private_import():
-        saved_modules = {{k: v for k, v in _sys.modules.items() if _is_bundled(k)}}
-        saved_path = list(_sys.path)
-        finder = _BundleFinder()
-        for k in saved_modules:
-            del _sys.modules[k]
-        _sys.path.insert(0, _HERE)
-        _sys.meta_path.insert(0, finder)
-        try:
-            module = _importlib.import_module(_ADAPTER_MODULE)
-            origin = _os.path.abspath(module.__file__)
-            if not origin.startswith(_HERE + _os.sep):
-                raise ImportError(f"{{_ADAPTER_MODULE}} was loaded from {{origin}}, not from {{_HERE}}")
-            adapter = getattr(module, _ADAPTER_CLASS)
-            private = {{k: v for k, v in _sys.modules.items() if _is_bundled(k)}}
-        finally:
-            _sys.meta_path.remove(finder)
-            for k in [k for k in _sys.modules if _is_bundled(k)]:
-                del _sys.modules[k]
-            _sys.modules.update(saved_modules)
-            _sys.path[:] = saved_path
-            for k in [k for k in _sys.path_importer_cache
-                      if isinstance(k, str) and (k == _HERE or k.startswith(_HERE + _os.sep))]:
-                del _sys.path_importer_cache[k]
-        return adapter, private
-
-    def _entries():
-        registry = _sys.modules.get(_REGISTRY)
-        if registry is None:
-            import types
-            registry = types.ModuleType(_REGISTRY, "FMU entry classes and their private modules "
-                                        "by (model name, source hash): orchestration/fmi/fmubuild.py")
-            registry.entries = {{}}
-            _sys.modules[_REGISTRY] = registry
-        return registry.entries
+{common}
 
     def _after_find_class(namespace):
         '''Step 3: undo what fmi2Instantiate leaves behind (see the top of this file).'''
         if _GIVE_BACK_GLOBALS_REF:
             import ctypes
             ctypes.pythonapi.Py_IncRef(ctypes.py_object(namespace))
-        module = _sys.modules.get(_MODEL)
-        if getattr(module, "__dict__", None) is namespace:
-            del _sys.modules[_MODEL]
-        for i, entry in enumerate(_sys.path):
-            if isinstance(entry, str) and _os.path.normpath(entry) == _HERE:
-                del _sys.path[i]
-                break
-        _sys.path_importer_cache.pop(_HERE, None)
-
-    def _guard_exit():
-        '''pythonfmu 0.7 keeps its PyState in a static shared_ptr that two destructors release: a C++
-        static destructor and the library's __attribute__((destructor)) (PySlaveInstance.cpp,
-        finalizePythonInterpreter). At dlclose they run in a safe order. But when the process exits
-        with the library still loaded (an instance never freed), exit() runs the static destructor
-        first and the other one then writes into the freed block (valgrind: "invalid read of size 4
-        in finalizePythonInterpreter, 8 bytes inside a block of size 128 free'd by
-        __run_exit_handlers"): a corrupted heap and, at times, SIGABRT at exit. Releasing the PyState
-        while Python shuts down leaves both destructors nothing to do. Only in a Python host on
-        Linux: where pythonfmu started the interpreter itself, its PyState thread runs Py_Finalize
-        (and with it this) from inside dlclose, and a dlopen there would deadlock.'''
-        if not _sys.platform.startswith("linux") or not getattr(_sys, "orig_argv", None):
-            return
-        binary = _os.path.join(_os.path.dirname(_HERE), "binaries", "linux64", _MODEL + ".so")
-        registry = _sys.modules[_REGISTRY]
-        paths = getattr(registry, "exit_guard_paths", None)
-        if paths is None:
-            import atexit
-            paths = registry.exit_guard_paths = set()
-            # compiled into the registry, not this module: a function of this module would keep
-            # its namespace alive (see step 3)
-            exec(_EXIT_GUARD, registry.__dict__)
-            atexit.register(registry.release_py_states, paths)
-        paths.add(_os.path.realpath(binary))
+        _forget_loader_traces(_MODEL, namespace)
 
     _EXIT_GUARD = '''{exit_guard}'''
 
-    _entry = _entries().get(_KEY)
+    _entry = _registry().entries.get(_KEY)
     if _entry is None:
         _Adapter, _private = _private_import()
 
         class {model_name}(_Adapter):
             '''FMU entry point for {model_name!r}; the behaviour is all in {adapter!s}.'''
 
-        _entries()[_KEY] = ({model_name}, _private)
+        _registry().entries[_KEY] = ({model_name}, _private)
         del _Adapter, _private
     else:
         {model_name} = _entry[0]
     del _entry
     if _GIVE_BACK_GLOBALS_REF:  # the pythonfmu 0.7 binary
-        _guard_exit()
+        _guard_exit(_os.path.join(_os.path.dirname(_HERE), "binaries", "linux64", _MODEL + ".so"))
 else:  # step 3: pythonfmu's findClass; globals() is this module's dict
     _after_find_class(globals())
     {model_name} = globals()[_MODEL]
@@ -305,7 +334,8 @@ def build_fmu(*, model_name: str, adapter: str, packages: Sequence[PathLike], de
             model_name=model_name, packages=pkg_names, adapter=adapter,
             adapter_module=module_name, adapter_class=class_name, source_hash=digest,
             registry=_REGISTRY, pythonfmu_version=pythonfmu.__version__,
-            give_back_ref=pythonfmu.__version__ in _FIND_CLASS_DECREFS_GLOBALS, exit_guard=EXIT_GUARD))
+            give_back_ref=pythonfmu.__version__ in _FIND_CLASS_DECREFS_GLOBALS, exit_guard=EXIT_GUARD,
+            common=shim_common("    ")))
         FmuBuilder.build_FMU(script, dest=dest, project_files=[stage / n for n in pkg_names],
                              canHandleVariableCommunicationStepSize=True,
                              canBeInstantiatedOnlyOncePerProcess=False,

@@ -39,9 +39,10 @@ import pythonfmu
 import pythonfmu3
 from pythonfmu3 import FmuBuilder
 
-from .fmubuild import _IGNORE, EXIT_GUARD, HASH_ARCNAME, PathLike, _rewrite_zip, source_hash, stored_hash
+from .fmubuild import (_IGNORE, EXIT_GUARD, HASH_ARCNAME, PathLike, _rewrite_zip, shim_common, source_hash,
+                        stored_hash)
 
-BUILD_FORMAT = "fmubuild3-2"
+BUILD_FORMAT = "fmubuild3-3"
 GENERATION_TOOL = (f"PythonFMU3 {pythonfmu3.__version__} + quadfmu orchestration/fmi/fmubuild3.py "
                    f"({BUILD_FORMAT})")
 SUFFIX = "_fmi3"  # file and shim-module name suffix: QuadrotorPlant_fmi3.fmu
@@ -82,94 +83,13 @@ _ADAPTER_MODULE = {adapter_module!r}
 _ADAPTER_CLASS = {adapter_class!r}
 
 
-def _is_bundled(name):
-    return name.partition(".")[0] in _PACKAGES
-
-
-def _registry():
-    registry = _sys.modules.get(_REGISTRY)
-    if registry is None:
-        import types
-        registry = types.ModuleType(_REGISTRY, "FMI 3.0 FMU adapters and their private modules "
-                                    "by (model name, source hash): orchestration/fmi/fmubuild3.py")
-        registry.entries = {{}}
-        _sys.modules[_REGISTRY] = registry
-    return registry
-
-
-def _private_import():
-    import importlib
-    import importlib.abc
-    import importlib.machinery
-
-    class _BundleFinder(importlib.abc.MetaPathFinder):
-        def find_spec(self, fullname, path=None, target=None):
-            if not _is_bundled(fullname):
-                return None
-            parts = fullname.split(".")
-            spec = importlib.machinery.PathFinder.find_spec(fullname, [_os.path.join(_HERE, *parts[:-1])])
-            if spec is None:
-                raise ModuleNotFoundError(f"{{fullname}} is not bundled in {{_HERE}}", name=fullname)
-            return spec
-
-    saved_modules = {{k: v for k, v in _sys.modules.items() if _is_bundled(k)}}
-    saved_path = list(_sys.path)
-    finder = _BundleFinder()
-    for k in saved_modules:
-        del _sys.modules[k]
-    _sys.path.insert(0, _HERE)
-    _sys.meta_path.insert(0, finder)
-    try:
-        module = importlib.import_module(_ADAPTER_MODULE)
-        origin = _os.path.abspath(module.__file__)
-        if not origin.startswith(_HERE + _os.sep):
-            raise ImportError(f"{{_ADAPTER_MODULE}} was loaded from {{origin}}, not from {{_HERE}}")
-        adapter = getattr(module, _ADAPTER_CLASS)
-        private = {{k: v for k, v in _sys.modules.items() if _is_bundled(k)}}
-    finally:
-        _sys.meta_path.remove(finder)
-        for k in [k for k in _sys.modules if _is_bundled(k)]:
-            del _sys.modules[k]
-        _sys.modules.update(saved_modules)
-        _sys.path[:] = saved_path
-        for k in [k for k in _sys.path_importer_cache
-                  if isinstance(k, str) and (k == _HERE or k.startswith(_HERE + _os.sep))]:
-            del _sys.path_importer_cache[k]
-    return adapter, private
+{common}
 
 
 def _after_import():
-    '''Steps 1 and 2: take this module out of sys.modules (the next instance, perhaps of another
-    build of this FMU, imports afresh) and this folder off sys.path. Only when the loader imported
-    this module: FmuBuilder runs it without sys.modules and removes its folder itself.'''
-    module = _sys.modules.get(_MODULE)
-    if getattr(module, "__dict__", None) is not globals():
-        return
-    del _sys.modules[_MODULE]
-    for i, entry in enumerate(_sys.path):
-        if isinstance(entry, str) and _os.path.normpath(entry) == _HERE:
-            del _sys.path[i]
-            break
-    _sys.path_importer_cache.pop(_HERE, None)
-    _guard_exit()
-
-
-def _guard_exit():
-    '''pythonfmu3 keeps its PyState in a static shared_ptr released by a C++ static destructor and
-    by the library's __attribute__((destructor)) (PySlaveInstance.cpp, finalizePythonInterpreter),
-    as pythonfmu 0.7 does; see orchestration/fmi/fmubuild.py for what that does at exit with the
-    library still loaded. The same release while Python shuts down, in a Python host on Linux.'''
-    if not _sys.platform.startswith("linux") or not getattr(_sys, "orig_argv", None):
-        return
-    binary = _os.path.join(_os.path.dirname(_HERE), "binaries", "x86_64-linux", _MODEL + ".so")
-    registry = _registry()
-    paths = getattr(registry, "exit_guard_paths", None)
-    if paths is None:
-        import atexit
-        paths = registry.exit_guard_paths = set()
-        exec(_EXIT_GUARD, registry.__dict__)  # in the registry: keeps no module of an FMU alive
-        atexit.register(registry.release_py_states, paths)
-    paths.add(_os.path.realpath(binary))
+    '''Steps 1 and 2, the first time the loader's import instantiates the entry class.'''
+    if _forget_loader_traces(_MODULE, globals()):
+        _guard_exit(_os.path.join(_os.path.dirname(_HERE), "binaries", "x86_64-linux", _MODEL + ".so"))
 
 
 _EXIT_GUARD = '''{exit_guard}'''
@@ -248,7 +168,7 @@ def build_fmu3(*, model_name: str, adapter: str, packages: Sequence[PathLike], d
             adapter_module=module_name, adapter_class=class_name, source_hash=digest,
             registry=_REGISTRY, pythonfmu3_version=pythonfmu3.__version__,
             entry_base={"CoSimulation": "Fmi3Slave", "ModelExchange": "Fmi3SlaveBase"}[interface],
-            exit_guard=EXIT_GUARD))
+            exit_guard=EXIT_GUARD, common=shim_common()))
         built = FmuBuilder.build_FMU(script, dest=out, project_files=[stage / n for n in pkg_names],
                                      needsExecutionTool=True, canBeInstantiatedOnlyOncePerProcess=False,
                                      canHandleVariableCommunicationStepSize=True)
