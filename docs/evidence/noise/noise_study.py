@@ -1,0 +1,96 @@
+"""The flight and x500 profiles with measurement noise (docs/FLIGHT.md, "Measurement noise").
+
+The paper, and every other number in docs/FLIGHT.md, assumes exact measurements. Here the
+controller measures eta + n and eta_dot + n (orchestration/study/noise.py): zero-mean Gaussian,
+one sequence per signal and seed, white (a new draw every 5 ms sample) or first-order
+Gauss-Markov (correlation time tc). The two cores run in-process (orchestration/study/inprocess.py,
+the master's Gauss-Seidel order, no FMI layer), the physical scenario of each profile at 5 ms,
+both trigger modes, 10 seeds per setting. Errors are true (plant state against eta_d), not what
+the controller measured. Run from the repository root (about 2 min on one core):
+
+    python docs/evidence/noise/noise_study.py
+
+It writes summary.md next to this file.
+"""
+from pathlib import Path
+
+import numpy as np
+
+from orchestration.study.inprocess import run_inprocess
+from orchestration.study.noise import MeasurementNoise
+from orchestration.study.profiles import scenario
+from orchestration.study.results import markdown_table
+
+HERE = Path(__file__).resolve().parent
+CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
+TABLE2 = (712, 1636, 367, 271, 246, 260)  # the paper's event-triggered transmissions over 20 s
+SEEDS = range(10)
+T_SETTLE, T_SAT = 12.0, 2.0  # s: errors after 12 s, mixer saturation after 2 s (issue 8's targets)
+
+# (name, angle [rad], position [m], angular rate [rad/s], velocity [m/s], tc [s])
+LEVELS = [
+    ("none", 0, 0, 0, 0, 0.0),
+    ("L1 white", 1e-4, 1e-4, 5e-4, 5e-4, 0.0),
+    ("L2 white", 3e-4, 3e-4, 1e-3, 1e-3, 0.0),
+    ("L3 white", 1e-3, 1e-3, 5e-3, 5e-3, 0.0),
+    ("L2, tc 0.02 s", 3e-4, 3e-4, 1e-3, 1e-3, 0.02),
+    ("L3, tc 0.02 s", 1e-3, 1e-3, 5e-3, 5e-3, 0.02),
+]
+# which measured signal's noise does it, at L3 (white), flight profile
+SOURCES = [
+    ("L3 on the angles only", 1e-3, 0, 0, 0, 0.0),
+    ("L3 on the positions only", 0, 1e-3, 0, 0, 0.0),
+    ("L3 on the angular rates only", 0, 0, 5e-3, 0, 0.0),
+    ("L3 on the velocities only", 0, 0, 0, 5e-3, 0.0),
+]
+
+
+def one(profile, trigger, level, seed):
+    _, ang, pos, rate, vel, tc = level
+    r = run_inprocess(scenario(profile, controller={"trigger": trigger}),
+                      MeasurementNoise.levels(ang, pos, rate, vel, tc=tc, seed=seed))
+    t = r["time"]
+    return (np.abs(r["error"][t >= T_SETTLE]).max(0), r["n_tx"], 100 * r["saturated"][t >= T_SAT].mean(),
+            float(np.abs(r["error"]).max()))
+
+
+def med(x, fmt):
+    x = np.asarray(x)
+    return f"{fmt.format(np.median(x))} [{fmt.format(x.min())}, {fmt.format(x.max())}]"
+
+
+def rows(profile, levels):
+    out = []
+    for level in levels:
+        for trigger in ("event", "time"):
+            runs = [one(profile, trigger, level, s) for s in (SEEDS if level[1:5] != (0, 0, 0, 0) else (0,))]
+            err = np.array([r[0] for r in runs]); tx = np.array([r[1] for r in runs])
+            row = {"noise": level[0], "trigger": trigger, "runs": len(runs),
+                   "saturated": med([r[2] for r in runs], "{:.1f}") + " %",
+                   "worst": "{:.2f}".format(max(r[3] for r in runs))}
+            for i, c in enumerate(CHANNELS):
+                row[c] = med(err[:, i], "{:.4f}")
+                row[f"n_{c}"] = med(tx[:, i], "{:.0f}") if trigger == "event" else "every step"
+            out.append(row)
+    return out
+
+
+def main():
+    err_cols = [("noise", "noise"), ("trigger", "trigger"), ("runs", "runs")] + [(c, c) for c in CHANNELS] + [
+        ("saturated", "mixer saturated after 2 s"), ("worst", "largest |error| over the run")]
+    tx_cols = [("noise", "noise")] + [(f"n_{c}", f"{c} (Table 2: {n})") for c, n in zip(CHANNELS, TABLE2)]
+    parts = ["# Measurement noise: results of noise_study.py", "",
+             "Largest true |error| after 12 s (rad; m), median [min, max] over the seeds; h = 5 ms, 20 s, the "
+             "physical scenario of each profile. Noise levels (angle rad, position m, angular rate rad/s, "
+             "velocity m/s): L1 1e-4, 1e-4, 5e-4, 5e-4; L2 3e-4, 3e-4, 1e-3, 1e-3; L3 1e-3, 1e-3, 5e-3, 5e-3.", ""]
+    for profile, levels in (("flight", LEVELS + SOURCES), ("x500", LEVELS)):
+        rs = rows(profile, levels)
+        parts += [f"## {profile}", "", "Errors:", "", markdown_table(rs, err_cols), "",
+                  "Event-triggered transmissions over 20 s, median [min, max]:", "",
+                  markdown_table([r for r in rs if r["trigger"] == "event"], tx_cols), ""]
+        print(f"{profile} done", flush=True)
+    (HERE / "summary.md").write_text("\n".join(parts))
+
+
+if __name__ == "__main__":
+    main()
