@@ -92,6 +92,7 @@ PARAMETER_DOCS = {
     "t_ramp": ("s", "shaped start: psi, z, x, y references blend from the initial state over t_ramp (0: off)"),
     "dob_wn": ("rad/s", "bandwidth of the disturbance observer whose estimate is fed forward into beta (0: off)", CHANNELS),
     "dob_lead": ("s", "prediction horizon of the fed-forward disturbance estimate, d_hat + dob_lead d_hat'", CHANNELS),
+    "dob_ff_wn": ("rad/s", "cutoff of the first-order low-pass on the observer's innovation in the fed-forward (2/wo + dob_lead) d_hat' term (0: off)", CHANNELS),
     "dob_tau": ("s", "actuator time constant in the disturbance observer's model (0: no lag)"),
     "u_switch": (_FORCE, "switching threshold: the trigger's relative band and eq. (15)'s inflation count |u| only up to u_switch (0: off)", CHANNELS),
     "band_share": ("1", "share of mu the trigger's relative band uses, in [0, 1]; eq. (15)'s inflation keeps 1 + mu (1: eqs. 16/27)", CHANNELS),

@@ -32,7 +32,8 @@ from .parameters import (ATTITUDE_REFERENCE_SOURCES, BETA_FORMS, MU_BASES, ROTOR
 _EPS1, _EPS2, _Z1, _Z2, _LAM = 0, 6, 12, 18, 24
 _GAM, _W1, _W2 = 30, 33, 35
 _DV, _DH, _DU = 37, 43, 49
-N_STATES = 55
+_EF = 55  # the observer's innovation v - v_hat through dob_ff_wn's low-pass (6)
+N_STATES = 61
 
 # --- flight-profile constants A, set at the first sample: the offsets eta0 - ref(t0) and
 # eta_dot0 - ref_dot(t0) of (psi, z, x, y) and t0, for the shaped start
@@ -56,9 +57,9 @@ N_SAMPLE = 20
 
 # --- parameters: per-channel vectors (6 entries each; k2, l2, h use the first 3), then scalars
 _VECTORS = ("R", "L1", "L2", "p1", "p2", "q1", "q2", "r1", "r2", "k1", "l1", "mu", "kappa", "s1", "s2",
-            "g_i", "g_rho", "k2", "l2", "h", "u_max", "dob_wn", "dob_lead", "u_switch", "mu_band")
+            "g_i", "g_rho", "k2", "l2", "h", "u_max", "dob_wn", "dob_lead", "u_switch", "mu_band", "dob_ff_wn")
 (_R, _L1, _L2, _P1, _P2, _Q1, _Q2, _R1, _R2, _K1, _L1A, _MU, _KAPPA, _S1, _S2,
- _GI, _GRHO, _K2, _L2A, _H, _UMAX, _DOB, _DLEAD, _USW, _MUB) = (6 * k for k in range(len(_VECTORS)))
+ _GI, _GRHO, _K2, _L2A, _H, _UMAX, _DOB, _DLEAD, _USW, _MUB, _DFF) = (6 * k for k in range(len(_VECTORS)))
 _SC = 6 * len(_VECTORS)
 (_N, _MG, _FLOOR, _TILT, _RD, _L1D, _L2D, _WIDTH, _SCHEME, _TRIGGER, _ATTSRC, _NSUB, _NC) = range(_SC, _SC + 13)
 # flight profile: scalars, then the rotor geometry (x_j, y_j, spin_j of the four rotors)
@@ -81,7 +82,7 @@ def pack_parameters(p: ControllerParameters) -> list[float]:
            "g_rho": tuple(g * r for g, r in zip(p.g_i, p.rho_c)), "k2": p.k2, "l2": p.l2, "h": p.h,
            "u_max": p.u_max, "dob_wn": p.dob_wn, "dob_lead": p.dob_lead,
            "u_switch": tuple(x if x > 0 else math.inf for x in p.u_switch),
-           "mu_band": tuple(m * k for m, k in zip(p.mu, p.band_share))}
+           "mu_band": tuple(m * k for m, k in zip(p.mu, p.band_share)), "dob_ff_wn": p.dob_ff_wn}
     P = []
     for name in _VECTORS:
         v = [float(x) for x in vec[name]]
@@ -285,9 +286,12 @@ def dob_estimate(P, X, i, eta_dot_i):
     """Disturbance estimate fed forward in channel i: d_hat + (2/wo + dob_lead) d_hat', with
     d_hat' = wo^2 (v - v_hat). d_hat alone follows d through wo^2/(s + wo)^2 (a lag of 2/wo);
     with the 2/wo term the estimate follows d through (2 wo s + wo^2)/(s + wo)^2, as a full
-    extended state observer's does; dob_lead predicts it further, over the actuation path's delay."""
+    extended state observer's does; dob_lead predicts it further, over the actuation path's delay.
+    With dob_ff_wn > 0 the innovation v - v_hat of these terms is the low-passed one (state _EF):
+    they multiply the measured rate's noise by 2 wo + dob_lead wo^2."""
     wo = P[_DOB + i]
-    return X[_DH + i] + (2.0 * wo + P[_DLEAD + i] * wo * wo) * (eta_dot_i - X[_DV + i])
+    e = X[_EF + i] if P[_DFF + i] > 0.0 else eta_dot_i - X[_DV + i]
+    return X[_DH + i] + (2.0 * wo + P[_DLEAD + i] * wo * wo) * e
 
 
 # ----------------------------------------------------------------------------- output function
@@ -549,10 +553,13 @@ def derivative(P, X, ob, dX):
                 dX[_DU + i] = 0.0
             dX[_DV + i] = P[_GRHO + i] * u + X[_DH + i] + 2.0 * wo * e
             dX[_DH + i] = wo * wo * e
+            wf = P[_DFF + i]
+            dX[_EF + i] = wf * (e - X[_EF + i]) if wf > 0.0 else 0.0
         else:
             dX[_DV + i] = 0.0
             dX[_DH + i] = 0.0
             dX[_DU + i] = 0.0
+            dX[_EF + i] = 0.0
     # phi_d_dot, theta_d_dot: the filter (4) fed with phi_d, theta_d; or the flight profile's
     # magnitude- and rate-limited command filter, whose output is then the reference itself
     wn = P[_WND]

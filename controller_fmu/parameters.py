@@ -137,6 +137,10 @@ class ControllerParameters:
     # prediction horizon of the fed-forward estimate: d_hat + dob_lead_i d_hat' (first-order
     # prediction over the delay of the actuation path; used with dob_wn_i > 0)
     dob_lead: tuple[float, ...] = field(default=_rep(0.0))  # s
+    # low-pass (cutoff, first order) on the observer's innovation v - v_hat where the fed-forward
+    # estimate uses it, (2/wo + dob_lead) d_hat': that term passes the measured rate's noise times
+    # 2 wo + dob_lead wo^2. 0: off (the innovation as measured)
+    dob_ff_wn: tuple[float, ...] = field(default=_rep(0.0))  # rad/s
     # time constant of the actuators as the observer models them: the applied input reaches the
     # vehicle through a first-order lag (the rotors' motor lag); 0: no lag
     dob_tau: float = 0.0  # s
@@ -227,6 +231,8 @@ def validate(c: ControllerParameters) -> None:
         _check(f"dob_wn_{i}", x, x >= 0, "[0, inf) (0: off)")
     for i, x in enumerate(c.dob_lead, start=1):
         _check(f"dob_lead_{i}", x, x >= 0, "[0, inf)")
+    for i, x in enumerate(c.dob_ff_wn, start=1):
+        _check(f"dob_ff_wn_{i}", x, math.isfinite(x) and x >= 0, "[0, inf) (0: off)")
     for i, x in enumerate(c.u_switch, start=1):
         _check(f"u_switch_{i}", x, x >= 0, "[0, inf) (0: off)")
     for i, x in enumerate(c.band_share, start=1):

@@ -38,6 +38,7 @@ from controller_fmu.parameters import ControllerParameters
 EPS1, EPS2, Z1, Z2, LAM = (slice(6 * k, 6 * k + 6) for k in range(5))
 GAM, W1, W2 = slice(30, 33), slice(33, 35), slice(35, 37)
 DV, DH, DU = slice(37, 43), slice(43, 49), slice(49, 55)  # flight profile: the disturbance observer
+EF = slice(55, 61)  # its innovation through dob_ff_wn's low-pass
 REL = 1e-12
 
 PARAMS = dict(
@@ -214,13 +215,13 @@ def test_state_layout():
     ctrl = Controller(ControllerParameters(**PARAMS))
     out = ctrl.evaluate(0.0, ETA, ETA_DOT, REF, REF_DOT)
     X = ctrl.X
-    assert X.shape == (N_STATES,) == (55,)
+    assert X.shape == (N_STATES,) == (61,)
     np.testing.assert_array_equal(X[EPS1], out.alpha1)
     np.testing.assert_array_equal(X[W1], out.eta_d[:2])
     assert not X[EPS2].any() and not X[Z1].any() and not X[Z2].any() and not X[LAM].any()
     assert not X[GAM].any() and not X[W2].any()
     np.testing.assert_array_equal(X[DV], ETA_DOT)  # the observer starts at the measured rates
-    assert not X[DH].any() and not X[DU].any()
+    assert not X[DH].any() and not X[DU].any() and not X[EF].any()
     ctrl.X = np.arange(N_STATES, dtype=float)
     np.testing.assert_array_equal(ctrl.Lambda_hat, np.arange(24, 30))
     np.testing.assert_array_equal(ctrl.Gamma_hat, np.arange(30, 33))

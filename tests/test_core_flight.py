@@ -180,23 +180,25 @@ def test_shaped_start_is_continuous_and_joins_the_reference():
                                         ("dob_tau", -0.01), ("dob_tau", math.inf), ("mu_base", "beta"),
                                         ("u_switch", (0.0, 0.0, 0.0, -0.3, 0.3, 0.3)), ("u_switch", (math.inf,) * 6),
                                         ("band_share", (1.0, 1.5, 1.0, 1.0, 1.0, 1.0)), ("band_share", (-0.1,) * 6),
-                                        ("band_share", (math.nan,) * 6)])
+                                        ("band_share", (math.nan,) * 6), ("dob_ff_wn", (0, 0, 0, -1.0, 0, 0)),
+                                        ("dob_ff_wn", (math.inf,) * 6)])
 def test_new_parameters_validated(name, value):
     """Bad values are a ValueError naming the parameter, the value and the valid range."""
     with pytest.raises(ValueError, match=rf"{name}(_\d)? = .* is outside the valid range"):
         ControllerParameters(**{name: value})
 
 
-def _fly_z(p: ControllerParameters, d, t_end: float, h: float = 0.001, tau: float = 0.0):
+def _fly_z(p: ControllerParameters, d, t_end: float, h: float = 0.001, tau: float = 0.0, rate_noise=None):
     """The z channel alone against a 1-DOF plant z'' = g_4 rho_c_4 F + d(t) with the model's own
     gain, F the applied input u_app (held over [t_k, t_k + h]) through a first-order lag tau
     (0: none); the other channels sit at their references. d: a constant or a function of t
-    [m/s^2]. RK4 with 10 sub-steps. Returns t, d_hat_4, z error."""
+    [m/s^2]. RK4 with 10 sub-steps. rate_noise: added to the measured z rate at sample k [m/s].
+    Returns t, d_hat_4, z error (and, with rate_noise, the applied inputs)."""
     c = Controller(p)
     b = p.g_i[3] * p.rho_c[3]
     dist = d if callable(d) else (lambda t: d)
     x = [0.0, 0.0, 0.0]  # z, z_dot, F
-    ts, dh, ez = [], [], []
+    ts, dh, ez, us = [], [], [], []
 
     def f(t, x, u):
         F = x[2] if tau > 0 else u
@@ -204,9 +206,11 @@ def _fly_z(p: ControllerParameters, d, t_end: float, h: float = 0.001, tau: floa
 
     for k in range(int(round(t_end / h))):
         t = k * h
-        out = c.evaluate(t, (0.0, 0.0, 0.0, x[0], 0.0, 0.0), (0.0, 0.0, 0.0, x[1], 0.0, 0.0), (0.0,) * 4, (0.0,) * 4)
+        v = x[1] + (rate_noise[k] if rate_noise is not None else 0.0)
+        out = c.evaluate(t, (0.0, 0.0, 0.0, x[0], 0.0, 0.0), (0.0, 0.0, 0.0, v, 0.0, 0.0), (0.0,) * 4, (0.0,) * 4)
         ts.append(t), dh.append(c.d_hat[3]), ez.append(x[0])
         u = float(out.u_app[3])
+        us.append(u)
         c.commit(out)
         c.advance(t, h, out)
         dt = h / 10
@@ -217,6 +221,8 @@ def _fly_z(p: ControllerParameters, d, t_end: float, h: float = 0.001, tau: floa
             k3 = f(s + dt / 2, [a + dt / 2 * q for a, q in zip(x, k2)], u)
             k4 = f(s + dt, [a + dt * q for a, q in zip(x, k3)], u)
             x = [a + dt / 6 * (q1 + 2 * q2 + 2 * q3 + q4) for a, q1, q2, q3, q4 in zip(x, k1, k2, k3, k4)]
+    if rate_noise is not None:
+        return np.array(ts), np.array(dh), np.array(ez), np.array(us)
     return np.array(ts), np.array(dh), np.array(ez)
 
 
@@ -248,6 +254,29 @@ def test_dob_actuator_lag_model():
         t, _, ez = _fly_z(ControllerParameters(dob_tau=dob_tau, **base), d, t_end=6.0, tau=0.02)
         errs[dob_tau] = np.abs(ez[t >= 3.0]).max()
     assert errs[0.02] < 0.5 * errs[0.0]
+
+
+def test_dob_ff_low_pass_cuts_the_measured_rate_noise_it_feeds_forward():
+    """The fed-forward (2/wo + dob_lead) d_hat' term is the innovation v - v_hat times
+    2 wo + dob_lead wo^2, so it passes the measured rate's noise straight into the law. With
+    dob_ff_wn = 50 rad/s that innovation goes through a first-order low-pass: the z channel flown
+    with the same noisy rate measurement (white, 1e-3 m/s, 5 ms samples) against a constant
+    disturbance gets an input whose sample-to-sample change is 8 times smaller, and without noise
+    the observer still takes the disturbance (the z error returns to zero)."""
+    h, d = 0.005, 0.7
+    noise = np.random.default_rng(0).standard_normal(1600) * 1e-3
+    base = dict(dob_wn=(0.0, 0.0, 0.0, 10.0, 0.0, 0.0), dob_lead=(0.0, 0.0, 0.0, 0.25, 0.0, 0.0),
+                beta_form="linear", trigger="time", p1=(3.0,) * 6, p2=(3.0,) * 6,
+                q1=(0.0,) * 6, q2=(0.0,) * 6, r1=(0.0,) * 6, r2=(0.0,) * 6)  # flight.ssv's z gains
+    jumps = {}
+    for wf in (0.0, 50.0):
+        p = ControllerParameters(dob_ff_wn=(0.0, 0.0, 0.0, wf, 0.0, 0.0), **base)
+        t, _, _, u = _fly_z(p, d, t_end=8.0, h=h, rate_noise=noise)
+        jumps[wf] = np.std(np.diff(u[t >= 2.0]))
+    assert jumps[50.0] < 0.25 * jumps[0.0]  # measured: 0.023 N against 0.19 N
+    t, dh, ez = _fly_z(ControllerParameters(dob_ff_wn=(0.0, 0.0, 0.0, 50.0, 0.0, 0.0), **base), d, t_end=8.0, h=h)
+    assert np.abs(dh[t >= 1.0] - d).max() < 0.02 * d
+    assert np.abs(ez[t >= 6.0]).max() < 1e-4
 
 
 _dob_estimate = python_function(K.dob_estimate)

@@ -74,13 +74,27 @@ def test_bad_noise_settings_are_named(kwargs, words):
         assert w in str(e.value)
 
 
-def test_findings_on_noise():
-    """README ("Known limits") and docs/FLIGHT.md: with L3 white noise the x500's x trigger
-    floods (measured about 3600 transmissions; Table 2: 246) while its errors hold, and the
-    flight profile on paper_x saturates its mixer most of the time (measured about 87 %)."""
+TABLE2 = np.array([712, 1636, 367, 271, 246, 260])
+L1 = MeasurementNoise.levels(1e-4, 1e-4, 5e-4, 5e-4)
+
+
+def test_x500_dob_ff_wn_keeps_the_trigger_under_table_2_at_l1():
+    """README and docs/FLIGHT.md ("Measurement noise"): with L1 white noise, x500.ssv (dob_ff_wn
+    50 rad/s on z, x, y) transmits under Table 2 on every channel; without the low-pass the x
+    trigger fires more than twice Table 2's count (medians over 10 seeds: 187 with it, 851 without)."""
+    with_ff = run_inprocess(scenario("x500"), L1)["n_tx"]
+    assert np.all(with_ff <= TABLE2), with_ff
+    off = run_inprocess(scenario("x500", controller={f"dob_ff_wn_{i}": 0.0 for i in range(1, 7)}), L1)["n_tx"]
+    assert off[4] > 2 * TABLE2[4], off
+
+
+def test_findings_on_noise_at_l3():
+    """README ("Known limits") and docs/FLIGHT.md: with L3 white noise the x500's trigger floods
+    (x: measured about 1250 transmissions, Table 2: 246) while its errors hold, and the flight
+    profile on paper_x saturates its mixer most of the time (measured about 87 %)."""
     r = run_inprocess(scenario("x500"), L3)
     after = r["time"] >= 12.0
-    assert r["n_tx"][4] > 2 * 246
+    assert r["n_tx"][4] > 2 * TABLE2[4]
     assert np.abs(r["error"][after, 3:]).max() < 0.05
     r = run_inprocess(scenario("flight"), L3)
     assert r["saturated"][r["time"] >= 2.0].mean() > 0.5

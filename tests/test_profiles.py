@@ -254,7 +254,7 @@ def test_x500_flies_through_the_fmus(fmu_dir):
     assert res["plant.mixer_saturated"][res["time"] >= 2.0].mean() < 0.05
     from controller_fmu.profiles.make_profiles import X500_GAINS
 
-    flight = controller_profiles.load("flight")
+    flight = {**controller_profiles.load("paper"), **controller_profiles.load("flight")}  # with the defaults it keeps
     flight_gains = {k: flight[k] for k in X500_GAINS}
     with pytest.raises(SimulationError, match="yaw left"):
         run_closed_loop(P.scenario("x500", t_stop=10.0, controller=flight_gains), fmu_dir=fmu_dir, build_missing=False)

@@ -76,6 +76,7 @@ X500_GAINS: dict = {
     **_vec("dob_lead", [0, 0, 0, 0, 0.18, 0.18], f"x, y: prediction over the tilt path's delay, 2/wn_d = 0.13 s plus the attitude loop (flight 0.25 with wn_d 10); {LOG_X500}"),
     **_vec("s2", [0.075, 0.025, 0.00125, 0.2, 0.12, 0.22], f"absolute trigger thresholds: roll, pitch, yaw a quarter of flight.ssv's (the x500's inertias are 23 to 28 times smaller, so the same torque error is a larger attitude error: roll 0.015 -> 0.007 rad event-triggered at 5 ms, #8); y 0.22 (0.18 gave 267 > 260 transmissions at 1 ms in one of 10 runs, #8); {LOG_X500}"),
     **_vec("s1", [0.66, 0.22, 0.012, 0.45, 0.264, 0.484], f"2.2 s2 or more, so s1 > s2/(1 - mu) (eq. 15) holds for every mu up to 0.5; {LOG_X500}"),
+    **_vec("dob_ff_wn", [0, 0, 0, 50, 50, 50], f"z, x, y: the fed-forward (2/wo + dob_lead) d_hat' term takes the observer's innovation through a 50 rad/s low-pass; it passes the measured velocity's noise times 2 wo + dob_lead wo^2 (50 on x), so with 0.5 mm/s of white velocity noise x transmitted 851 times (Table 2: 246), with the low-pass 187 (medians of 10 seeds); without noise the errors moved by at most 0.003 m (docs/evidence/noise/); {LOG_X500}"),
     **_vec("u_switch", [0] * 6, f"off: every mu case converges on the x500 without it, and with flight.ssv's 0.3 on z, x, y one run per step changed the position error by at most 0.002 m (#8b); {LOG_X500}"),
 }
 

@@ -5,8 +5,9 @@ controller measures eta + n and eta_dot + n (orchestration/study/noise.py): zero
 one sequence per signal and seed, white (a new draw every 5 ms sample) or first-order
 Gauss-Markov (correlation time tc). The two cores run in-process (orchestration/study/inprocess.py,
 the master's Gauss-Seidel order, no FMI layer), the physical scenario of each profile at 5 ms,
-both trigger modes, 10 seeds per setting. Errors are true (plant state against eta_d), not what
-the controller measured. Run from the repository root (about 2 min on one core):
+both trigger modes, 10 seeds per setting; x500.ssv with and without its dob_ff_wn (the
+low-pass on the observer's innovation), flight.ssv with and without it. Errors are true (plant state against eta_d), not what
+the controller measured. Run from the repository root (about 3 min on one core):
 
     python docs/evidence/noise/noise_study.py
 
@@ -45,9 +46,13 @@ SOURCES = [
 ]
 
 
-def one(profile, trigger, level, seed):
+FF_OFF = {f"dob_ff_wn_{i}": 0.0 for i in range(1, 7)}  # the observer's innovation as measured
+FF_ZXY = {f"dob_ff_wn_{i}": 50.0 for i in (4, 5, 6)}  # x500.ssv's low-pass on z, x, y
+
+
+def one(profile, trigger, level, seed, controller):
     _, ang, pos, rate, vel, tc = level
-    r = run_inprocess(scenario(profile, controller={"trigger": trigger}),
+    r = run_inprocess(scenario(profile, controller={**controller, "trigger": trigger}),
                       MeasurementNoise.levels(ang, pos, rate, vel, tc=tc, seed=seed))
     t = r["time"]
     return (np.abs(r["error"][t >= T_SETTLE]).max(0), r["n_tx"], 100 * r["saturated"][t >= T_SAT].mean(),
@@ -59,11 +64,11 @@ def med(x, fmt):
     return f"{fmt.format(np.median(x))} [{fmt.format(x.min())}, {fmt.format(x.max())}]"
 
 
-def rows(profile, levels):
+def rows(profile, levels, controller):
     out = []
     for level in levels:
         for trigger in ("event", "time"):
-            runs = [one(profile, trigger, level, s) for s in (SEEDS if level[1:5] != (0, 0, 0, 0) else (0,))]
+            runs = [one(profile, trigger, level, s, controller) for s in (SEEDS if level[1:5] != (0, 0, 0, 0) else (0,))]
             err = np.array([r[0] for r in runs]); tx = np.array([r[1] for r in runs])
             row = {"noise": level[0], "trigger": trigger, "runs": len(runs),
                    "saturated": med([r[2] for r in runs], "{:.1f}") + " %",
@@ -83,12 +88,16 @@ def main():
              "Largest true |error| after 12 s (rad; m), median [min, max] over the seeds; h = 5 ms, 20 s, the "
              "physical scenario of each profile. Noise levels (angle rad, position m, angular rate rad/s, "
              "velocity m/s): L1 1e-4, 1e-4, 5e-4, 5e-4; L2 3e-4, 3e-4, 1e-3, 1e-3; L3 1e-3, 1e-3, 5e-3, 5e-3.", ""]
-    for profile, levels in (("flight", LEVELS + SOURCES), ("x500", LEVELS)):
-        rs = rows(profile, levels)
-        parts += [f"## {profile}", "", "Errors:", "", markdown_table(rs, err_cols), "",
+    for profile, title, levels, ctrl in (
+            ("flight", "flight.ssv on paper_x", LEVELS + SOURCES, {}),
+            ("flight", "flight.ssv on paper_x with the x500's dob_ff_wn (50 rad/s on z, x, y; not shipped)", LEVELS[:4], FF_ZXY),
+            ("x500", "x500.ssv on the x500 (dob_ff_wn 50 rad/s on z, x, y)", LEVELS, {}),
+            ("x500", "x500.ssv on the x500 without dob_ff_wn (as before it; dob_ff_wn 0)", LEVELS, FF_OFF)):
+        rs = rows(profile, levels, ctrl)
+        parts += [f"## {title}", "", "Errors:", "", markdown_table(rs, err_cols), "",
                   "Event-triggered transmissions over 20 s, median [min, max]:", "",
                   markdown_table([r for r in rs if r["trigger"] == "event"], tx_cols), ""]
-        print(f"{profile} done", flush=True)
+        print(f"{title} done", flush=True)
     (HERE / "summary.md").write_text("\n".join(parts))
 
 
