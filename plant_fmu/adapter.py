@@ -5,9 +5,14 @@ master leaves initialization mode, and do_step calls Plant.step once. The faulte
 bias values b are outputs with direct feedthrough: they are computed from the current inputs
 when read; so are, with actuation = "rotors", the rotor thrusts f_1..f_4 and mixer_saturated.
 
+The measured outputs phi_m .. y_dot_m are the state plus the measurement noise
+(plant_fmu/sensors.py; sd_eta_i, sd_eta_dot_i, noise_tc, noise_seed), drawn at each communication
+point; with every sd at 0 they are the state.
+
 FMU state (fmi2Get/SetFMUstate, fmi2(De)SerializeFMUstate, fmu_common/state.py): the parameters
 the plant was built with, x, t, the motor thrusts s (rotors), the u_f/b/rotor-output caches and
-their staleness, the start time and the failure flag, plus every parameter and input value.
+their staleness, the noise generator and the current noise, the start time and the failure flag,
+plus every parameter and input value.
 """
 from __future__ import annotations
 
@@ -72,6 +77,10 @@ PARAMETER_DOCS = {
     "n_sub": (None, "RK4 sub-steps per communication step"),
     "eta0": (_POS, "initial attitude/position, Sect. 5", CHANNELS),
     "eta_dot0": (_VEL, "initial rates", CHANNELS),
+    "sd_eta": (_POS, "standard deviation of the measurement noise on phi_m .. y_m (0: exact)", CHANNELS),
+    "sd_eta_dot": (_VEL, "standard deviation of the measurement noise on phi_dot_m .. y_dot_m (0: exact)", CHANNELS),
+    "noise_tc": ("s", "correlation time of the measurement noise, first-order Gauss-Markov (0: white, a new draw per step)"),
+    "noise_seed": (None, "seed of the measurement noise (numpy PCG64)"),
 }
 
 INPUTS = [
@@ -87,8 +96,11 @@ _INPUT_NAMES = tuple(v.name for v in INPUTS)
 _inputs_of = attrgetter(*_INPUT_NAMES)
 
 STATE_NAMES = CHANNELS + tuple(f"{c}_dot" for c in CHANNELS)
+MEASURED_NAMES = tuple(f"{n}_m" for n in STATE_NAMES)
 OUTPUTS = (
     [Var(n, "output", "continuous", u, f"state {n}") for n, u in zip(STATE_NAMES, _POS + _VEL)]
+    + [Var(m, "output", "continuous", u, f"measured {n}: the state plus the measurement noise (the state with sd 0)")
+       for m, n, u in zip(MEASURED_NAMES, STATE_NAMES, _POS + _VEL)]
     + [Var(f"u_f_{i}", "output", "continuous", u, f"faulted input u_f = rho*u + b applied to channel {i} ({c})",
            depends_on=_INPUT_NAMES)
        for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
@@ -103,7 +115,7 @@ OUTPUTS = (
 
 _B_NAMES = tuple(f"b_{i}" for i in range(1, len(CHANNELS) + 1))
 # fmi2GetReal of these picks from one list made per step (fmu_common/variables.py, FastRealAccess)
-REAL_BLOCK = {n: i for i, n in enumerate(STATE_NAMES + _B_NAMES)}
+REAL_BLOCK = {n: i for i, n in enumerate(STATE_NAMES + _B_NAMES + MEASURED_NAMES)}
 
 DEFAULT_EXPERIMENT = (0.0, 20.0, 0.001)  # s: start, stop, step of the paper's scenario (docs/DEPARTURES.md)
 
@@ -152,8 +164,11 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         # x: the fresh list Plant.step returned (it is taken over), else read from the plant.
         # The state and bias outputs are properties on this one list (set below the class): two
         # dict updates of 18 attributes per step cost a third of the adapter's own time.
-        x = self._plant.x if x is None else x
-        x += self._plant.b
+        pl = self._plant
+        x = pl.x if x is None else x
+        m = x[:] if pl.sensor is None else pl.measured
+        x += pl.b
+        x += m
         self._block = x  # the values of REAL_BLOCK, in its order
 
     def _real_block(self):
@@ -167,6 +182,7 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         pl = self._plant
         return {"params": dataclass_to_plain(pl.p), "x": list(pl.x), "t": pl.t, "s": pl.s,
                 "u_f": list(pl.u_f), "b": list(pl.b), "r": pl.r, "stale": self._stale,
+                "noise": None if pl.sensor is None else pl.sensor.state(),
                 "start_time": getattr(self, "_start_time", None),
                 "failure": self._failure, "phase": self._phase}
 
@@ -184,6 +200,10 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         plant.t = float(s["t"])
         plant.u_f = [float(v) for v in s["u_f"]]
         plant.b = [float(v) for v in s["b"]]
+        if (plant.sensor is None) != (s.get("noise") is None):
+            raise ValueError("plant state: its measurement noise state does not match its parameters")
+        if plant.sensor is not None:
+            plant.sensor.restore(s["noise"])
 
         def install():
             self._plant = plant

@@ -13,7 +13,8 @@ derivative_rotors, the co-simulation plant's code); c_j is the mixer (kernels.mi
 inputs the host holds; the per-rotor onsets t_rho_r_j, t_b_r_j, t_stuck_j are time events too;
 f_1..f_4 and mixer_saturated as in co-simulation. pythonfmu3 fixes the number of continuous states
 at build time, so s_1..s_4 are states for "channel" too, held at 0 with zero derivative.
-Refused at fmi3ExitInitializationMode: tau_motor = 0 with a stuck motor (without lag the
+The measured outputs phi_m .. y_dot_m are the states (measurement noise, sd_eta_i / sd_eta_dot_i
+> 0, is refused at fmi3ExitInitializationMode). Refused there too: tau_motor = 0 with a stuck motor (without lag the
 co-simulation plant samples the command at its sub-steps up to t_stuck; no continuous state does
 that). No FMU state: pythonfmu3 would need the host's time in it, and the co-simulation plant has it.
 """
@@ -65,6 +66,13 @@ def _init(self, **kwargs):
 
 
 def _exit_initialization_mode(self):
+    for name in ("sd_eta", "sd_eta_dot"):
+        for i in range(1, 7):
+            v = getattr(self, f"{name}_{i}")
+            if v != 0.0:
+                raise ValueError(f"parameter {name}_{i} = {v!r} is not supported by the Model Exchange plant "
+                                 "(valid: 0; measurement noise is drawn at communication points, which Model "
+                                 "Exchange has not: use QuadrotorPlant_fmi3.fmu)")
     if self.actuation == "rotors" and self.tau_motor == 0.0:
         for j in range(1, N_ROTORS + 1):
             t = getattr(self, f"t_stuck_{j}")

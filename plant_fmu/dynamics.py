@@ -13,6 +13,9 @@ actuation = "rotors" (with form "rigid_body" only): tau_T, tau_phi, tau_theta, t
 a mixer to four rotor thrusts in [0, f_max] (optional first-order motor lag, per-rotor faults),
 and the wrench of the thrusts produced drives eq. (1); four motor thrusts join the state.
 
+measured: the state as the sensors report it (plant_fmu/sensors.py), the state itself unless a
+measurement noise sd is set; a new draw at construction (t0) and at the end of every step.
+
 In both forms each channel applies u_f = rho*u + b(t) (eqs. 2-3). The mathematics is in
 plant_fmu/kernels.py (scalar kernels, compiled by numba when it is available, plain Python
 otherwise); this module holds the state and the public API, with plain Python floats and lists.
@@ -25,6 +28,7 @@ from fmu_common.accel import BACKEND, python_function
 
 from . import kernels as K
 from .parameters import N_CHANNELS, N_ROTORS, PlantParameters
+from .sensors import NoiseSampler
 
 _JIT = BACKEND == "numba"
 _py = {name: python_function(getattr(K, name))
@@ -66,6 +70,10 @@ class Plant:
         self._b = self._new(N_CHANNELS)  # bias values at the current time [N, N m]
         self._r = self._W[K.R_ROW]  # rotor thrusts produced [N] and the mixer flag, at the current time
         self.t = 0.0
+        self.sensor = None  # measurement noise (None: the measured state is the state)
+        if params.noisy:
+            self.sensor = NoiseSampler(params.sd_eta + params.sd_eta_dot, params.noise_tc, params.noise_seed)
+            self.sensor.first()
 
     @staticmethod
     def _new(n: int):
@@ -209,7 +217,17 @@ class Plant:
                 raise
             self._k_step(self._P, self._x, float(t), float(h), tuple(float(a) for a in v), self._u_f, self._b, self._W)
         self.t = t + h
+        if self.sensor is not None:
+            self.sensor.next(h)
         return self.x
+
+    @property
+    def measured(self) -> list[float]:
+        """The 12 states as measured at the current time: x plus the current noise."""
+        x = self.x
+        if self.sensor is None:
+            return x
+        return (np.array(x) + self.sensor.n).tolist()
 
     def update_outputs(self, t: float, tau_T: float, torques, u_virtual=(0.0, 0.0, 0.0)) -> None:
         """Faulted inputs u_f and bias values (with rotors: f and the mixer flag) at time t for the

@@ -97,6 +97,18 @@ class PlantParameters:
     eta0: tuple[float, ...] = field(default=_six(0, 0, math.pi / 4, 1, 1, 0))  # rad, m
     eta_dot0: tuple[float, ...] = field(default=_six(0, 0, 0, 0, 0, 0))  # rad/s, m/s
 
+    # --- measurement noise (not in the paper; plant_fmu/sensors.py): the measured outputs
+    # phi_m .. y_dot_m are the state plus zero-mean Gaussian noise of these standard deviations,
+    # white (noise_tc = 0) or first-order Gauss-Markov with correlation time noise_tc ---
+    sd_eta: tuple[float, ...] = field(default=_six(0, 0, 0, 0, 0, 0))  # rad, m
+    sd_eta_dot: tuple[float, ...] = field(default=_six(0, 0, 0, 0, 0, 0))  # rad/s, m/s
+    noise_tc: float = 0.0  # s
+    noise_seed: int = 0  # 1
+
+    @property
+    def noisy(self) -> bool:
+        return any(self.sd_eta) or any(self.sd_eta_dot)
+
     def __post_init__(self) -> None:
         validate(self)
 
@@ -179,3 +191,9 @@ def validate(p: PlantParameters) -> None:
                          "through the attitude (form = 'rigid_body'); the channel form's virtual forces "
                          "u_4..u_6 have no rotor equivalent")
     _check("n_sub", p.n_sub, isinstance(p.n_sub, int) and p.n_sub >= 1, "integers >= 1")
+    for name in ("sd_eta", "sd_eta_dot"):
+        for i, x in enumerate(getattr(p, name), start=1):
+            _check(f"{name}_{i}", x, x >= 0.0, "[0, inf) (0: exact)")
+    _check("noise_tc", p.noise_tc, math.isfinite(p.noise_tc) and p.noise_tc >= 0, "[0, inf) (0: white)")
+    _check("noise_seed", p.noise_seed, isinstance(p.noise_seed, int) and not isinstance(p.noise_seed, bool)
+           and 0 <= p.noise_seed < 2 ** 31, "integers in [0, 2^31)")

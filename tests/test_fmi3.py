@@ -553,6 +553,22 @@ def test_model_exchange_plant_refuses_a_stuck_motor_without_lag(monkeypatch):
              r"Model Exchange plant \(valid: t_stuck_3 = 1e300, never, or tau_motor > 0", monkeypatch)
 
 
+def test_model_exchange_plant_refuses_measurement_noise(monkeypatch):
+    """Measurement noise is drawn at communication points (plant_fmu/sensors.py); Model Exchange
+    has none, so a nonzero sd is refused, naming it; its measured outputs are the states."""
+    from plant_fmu.adapter_me3 import QuadrotorPlantME3
+
+    m = QuadrotorPlantME3(instance_name="m")
+    m.enter_initialization_mode()
+    m.sd_eta_dot_4 = 0.01
+    _refused(m.exit_initialization_mode, r"parameter sd_eta_dot_4 = 0\.01 is not supported by the Model Exchange "
+             r"plant \(valid: 0; .*use QuadrotorPlant_fmi3\.fmu\)", monkeypatch)
+    m = QuadrotorPlantME3(instance_name="m2")
+    m.enter_initialization_mode()
+    m.exit_initialization_mode()
+    assert [m.phi_m, m.psi_m, m.x_m] == [m.phi, m.psi, m.x]
+
+
 def _me_loop(fmus, rtol, t_stop, plant_params=None):
     plant = _MEPlant(fmus[PLANT_ME3.model_name, 3], {"form": PLANT_FORM, **(plant_params or {})}, rtol)
     rows = gauss_seidel(None, fmus[CONTROLLER.model_name, 3], 3, t_stop=t_stop, h=0.001,

@@ -23,16 +23,19 @@ K = 200  # steps replayed after it
 # an early bias fault on two channels, so the fault signals are live in the replayed window
 PLANT_PARAMS = {**Scenario().plant_parameters(), "b_onset_1": 0.1, "b_onset_4": 0.2}
 CONTROLLER_PARAMS = {"mu_1": 0.4}
+# with measurement noise (Gauss-Markov, so the state carries the noise generator and the last draw)
+NOISY_PARAMS = {**PLANT_PARAMS, **{f"sd_eta_{i}": 3e-4 for i in range(1, 7)},
+                **{f"sd_eta_dot_{i}": 1e-3 for i in range(1, 7)}, "noise_tc": 0.02, "noise_seed": 5}
 
 
 class Loop:
     """controller -> plant Gauss-Seidel loop of the scenario, step by step."""
 
-    def __init__(self, fmu_dir, tag: str, *, initialize: bool = True):
+    def __init__(self, fmu_dir, tag: str, *, initialize: bool = True, plant_params=PLANT_PARAMS):
         self.c = FmuInstance(fmu_path(CONTROLLER, fmu_dir), f"controller_{tag}")
         self.p = FmuInstance(fmu_path(PLANT, fmu_dir), f"plant_{tag}")
         self.k = 0
-        for inst, params in ((self.c, CONTROLLER_PARAMS), (self.p, PLANT_PARAMS)):
+        for inst, params in ((self.c, CONTROLLER_PARAMS), (self.p, plant_params)):
             inst.instantiate()
             inst.setup(0.0, 10.0)
             inst.enter_init()
@@ -90,9 +93,9 @@ class Loop:
         self.p.close()
 
 
-@pytest.fixture
-def loop(fmu_dir):
-    lp = Loop(fmu_dir, "a")
+@pytest.fixture(params=[PLANT_PARAMS, NOISY_PARAMS], ids=["exact", "noise"])
+def loop(fmu_dir, request):
+    lp = Loop(fmu_dir, "a", plant_params=request.param)
     lp.communicate()
     lp.read()
     lp.step(N_BEFORE)

@@ -4,12 +4,10 @@ The same sequencing as the Gauss-Seidel master (controller output at t_k from th
 plant over [t_k, t_k + h]) without any FMI layer: the reference for the benchmark and for the
 tests that check the FMUs add nothing to the numbers. Each core gets its inputs as its adapter
 hands them over: tuples of Python floats (the values an FMU receives through fmi2SetReal).
-With `noise` the controller measures the state through orchestration.study.noise (the plant and
-the returned true errors do not).
+The controller gets the plant's measured state (Plant.measured: the state, plus the measurement
+noise of plant_fmu/sensors.py when the plant's sd_eta / sd_eta_dot are set), as the FMUs are wired.
 """
 from __future__ import annotations
-
-from typing import Optional
 
 import numpy as np
 
@@ -20,13 +18,12 @@ from fmu_common.tables import replace_flat
 from plant_fmu.dynamics import Plant
 from plant_fmu.parameters import PlantParameters
 
-from .noise import MeasurementNoise
 from .scenario import Scenario
 
 
-def run_inprocess(scenario: Scenario | None = None, noise: Optional[MeasurementNoise] = None) -> dict[str, np.ndarray]:
+def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
     """Returns arrays: time [s], eta (N+1, 6), v1 (N+1, 6), u_a (N+1, 6), n_tx (6,); error (N+1, 6),
-    the true tracking error (v1 less the measurement noise of eta; v1 itself with noise off) and
+    the true tracking error (v1 less the measurement noise of eta; v1 itself without noise) and
     saturated (N+1,), the plant's mixer_saturated."""
     sc = scenario or Scenario()
     plant = Plant(replace_flat(PlantParameters(), sc.plant_parameters()))
@@ -35,18 +32,14 @@ def run_inprocess(scenario: Scenario | None = None, noise: Optional[MeasurementN
     h = sc.h
     eta = np.empty((n + 1, 6)); v1 = np.empty((n + 1, 6)); u_a = np.empty((n + 1, 6))
     error = np.empty((n + 1, 6)); saturated = np.empty(n + 1)
-    sampler = None if noise is None or noise.off else noise.sampler(h)
     for k in range(n + 1):
         t = k * h
         x = plant.x
         ref, ref_dot = paper_reference(t)
-        if sampler is None:
-            out = ctrl.evaluate(t, tuple(x[:6]), tuple(x[6:]), ref, ref_dot)
-            error[k] = out.v1
-        else:
-            w = sampler.next()
-            out = ctrl.evaluate(t, tuple((x[:6] + w[:6]).tolist()), tuple((x[6:] + w[6:]).tolist()), ref, ref_dot)
-            error[k] = out.v1 - w[:6]  # true - eta_d: eta_d is what the controller made of its measurements
+        y = x if plant.sensor is None else plant.measured
+        out = ctrl.evaluate(t, tuple(y[:6]), tuple(y[6:]), ref, ref_dot)
+        # true - eta_d: eta_d is what the controller made of its measurements
+        error[k] = out.v1 if plant.sensor is None else out.v1 - plant.sensor.n[:6]
         eta[k] = x[:6]; v1[k] = out.v1; u_a[k] = out.u_a; saturated[k] = plant.mixer_saturated
         if k == n:
             break

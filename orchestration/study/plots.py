@@ -15,7 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from .results import CHANNELS, PAPER_TABLE2, _per_channel, event_times, savefig_atomic
+from .results import CHANNELS, PAPER_TABLE2, _per_channel, event_times, savefig_atomic, tracking_error
 
 PathLike = Union[str, Path]
 
@@ -68,6 +68,11 @@ def _field(result, name):
     return np.asarray(result[name], dtype=float) if name in result.dtype.names else None
 
 
+def _error(result, i):
+    """The true tracking error of channel i (results.tracking_error), None when v1_i is missing."""
+    return tracking_error(result, i) if f"controller.v1_{i}" in result.dtype.names else None
+
+
 def _style(ax, *, legend=True, legend_loc="best"):
     ax.grid(True, alpha=0.3)
     if legend and ax.get_legend_handles_labels()[0]:  # fields may be missing: no empty legend
@@ -96,12 +101,13 @@ def plot_tracking(result: np.ndarray, *, fig: Figure | None = None) -> Figure:
 
 
 def plot_errors(result: np.ndarray, *, t_settle: float = 12.0, fig: Figure | None = None) -> Figure:
-    """Tracking errors v1_i = eta_i - eta_d,i with the t >= t_settle metrics window shaded."""
+    """Tracking errors v1_i = eta_i - eta_d,i (true, with measurement noise: results.tracking_error)
+    with the t >= t_settle metrics window shaded."""
     fig = _figure(fig)
     t = _field(result, "time")
     after = t >= t_settle
     for i, (ch, ax) in enumerate(_six_axes(fig).items(), start=1):
-        v1 = _field(result, f"controller.v1_{i}")
+        v1 = _error(result, i)
         ax.plot(t, v1, color="C0", lw=1.2)
         ax.axhline(0.0, color="k", lw=0.6)
         if after.any():
@@ -298,7 +304,7 @@ def plot_scheme_errors(results: Mapping[str, np.ndarray], *,
         lo, hi = np.inf, -np.inf
         traces = []
         for k, (label, res) in enumerate(results.items()):
-            t, v1 = _field(res, "time"), _field(res, f"controller.v1_{i}")
+            t, v1 = _field(res, "time"), _error(res, i)
             if t is None or v1 is None or not len(t):
                 continue
             color = f"C{k}"

@@ -140,6 +140,18 @@ def event_times(result: np.ndarray, channel: int) -> np.ndarray | None:
     return None
 
 
+def tracking_error(result: np.ndarray, i: int) -> np.ndarray:
+    """The true tracking error of channel i (1..6): the controller's v1_i, less the measurement
+    noise of that channel (plant.<ch>_m - plant.<ch>) when both are recorded (with noise off
+    that difference is 0, so this is v1_i). v1_i is what the controller measured."""
+    v1 = np.asarray(result[f"controller.v1_{i}"], dtype=float)
+    ch = CHANNELS[i - 1]
+    names = result.dtype.names
+    if f"plant.{ch}_m" in names and f"plant.{ch}" in names:
+        return v1 - (np.asarray(result[f"plant.{ch}_m"], dtype=float) - np.asarray(result[f"plant.{ch}"], dtype=float))
+    return v1
+
+
 def channel_metrics(result: np.ndarray, *, t_settle: float = 12.0) -> dict[str, dict[str, Any]]:
     """Per-channel metrics keyed "phi", "theta", "psi", "z", "x", "y".
 
@@ -152,7 +164,7 @@ def channel_metrics(result: np.ndarray, *, t_settle: float = 12.0) -> dict[str, 
     names = result.dtype.names
     out: dict[str, dict[str, Any]] = {}
     for i, ch in enumerate(CHANNELS, start=1):
-        v1 = np.asarray(result[f"controller.v1_{i}"], dtype=float)
+        v1 = tracking_error(result, i)
         va = v1[after]
         m: dict[str, Any] = {
             "max_abs_after": _opt(np.max(np.abs(va))) if va.size else None,
@@ -335,7 +347,7 @@ def study_metrics(result: np.ndarray, *, t_settle: float, bands: Mapping[str, fl
     for i, ch in enumerate(CHANNELS, start=1):
         m = out[ch]
         m["band"] = float(bands[ch])
-        m["settling_time"] = settling_time(t, result[f"controller.v1_{i}"], bands[ch])
+        m["settling_time"] = settling_time(t, tracking_error(result, i), bands[ch])
         ua = f"controller.u_a_{i}"
         e2, e1 = control_effort(t, result[ua], h=h) if ua in names else (None, None)
         m["effort_u2"], m["effort_abs"] = _opt(e2), _opt(e1)

@@ -1,6 +1,7 @@
 """The paper's simulation study (Sect. 5) as a closed loop of the two FMUs.
 
-Wiring: the plant's 12 states feed the controller's measurement inputs; the controller's held
+Wiring: the plant's 12 measured states (phi_m .. y_dot_m: the states, plus the measurement noise
+when the plant's sd_eta / sd_eta_dot are set) feed the controller's measurement inputs; the controller's held
 thrust and torques (and, for the channel plant form, the virtual forces u_a_4..6) feed the
 plant; the reference of Sect. 5 is an external input of the controller.
 """
@@ -29,7 +30,7 @@ PLANT_FORM = "channel"  # eqs. (2)-(3) channel by channel; "rigid_body" diverged
 T_SETTLE = 12.0  # s, errors "after convergence" are measured on [T_SETTLE, STOP_TIME]
 
 CONNECTIONS = (
-    [Connection(f"plant.{s}", f"controller.{s}") for s in STATES]
+    [Connection(f"plant.{s}_m", f"controller.{s}") for s in STATES]
     + [Connection(f"controller.{u}", f"plant.{u}") for u in ("tau_T", "tau_phi", "tau_theta", "tau_psi")]
     + [Connection(f"controller.u_a_{i}", f"plant.u_{i}") for i in (4, 5, 6)]
 )
@@ -75,6 +76,11 @@ class Scenario:
         return {"form": PLANT_FORM, **self.plant}
 
     @property
+    def noisy(self) -> bool:
+        """The plant measures with noise (plant_fmu/sensors.py)."""
+        return any(isinstance(v, (int, float)) and v != 0 for k, v in self.plant.items() if k.startswith("sd_eta"))
+
+    @property
     def has_rotors(self) -> bool:
         """The plant runs its rotor mixer (only then is plant.mixer_saturated a measurement)."""
         return self.plant_parameters().get("actuation") == "rotors"
@@ -90,6 +96,8 @@ def run_closed_loop(scenario: Optional[Scenario] = None, *, fmu_dir: Path | str 
     from ..fmi.build3 import pair_paths
 
     paths = pair_paths(fmu_dir, fmi, build_missing=build_missing)
+    if record is not None and sc.noisy:  # the true errors need the measured eta (results.tracking_error)
+        record = list(record) + [f"plant.{c}_m" for c in CHANNELS if f"plant.{c}_m" not in record]
     components = [
         Component("controller", str(paths["controller"]), sc.controller),
         Component("plant", str(paths["plant"]), sc.plant_parameters()),

@@ -1,7 +1,7 @@
 """The flight and x500 profiles with measurement noise (docs/FLIGHT.md, "Measurement noise").
 
 The paper, and every other number in docs/FLIGHT.md, assumes exact measurements. Here the
-controller measures eta + n and eta_dot + n (orchestration/study/noise.py): zero-mean Gaussian,
+controller measures eta + n and eta_dot + n (the plant's measured outputs, plant_fmu/sensors.py): zero-mean Gaussian,
 one sequence per signal and seed, white (a new draw every 5 ms sample) or first-order
 Gauss-Markov (correlation time tc). The two cores run in-process (orchestration/study/inprocess.py,
 the master's Gauss-Seidel order, no FMI layer), the physical scenario of each profile at 5 ms,
@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from orchestration.study.inprocess import run_inprocess
-from orchestration.study.noise import MeasurementNoise
 from orchestration.study.profiles import scenario
 from orchestration.study.results import markdown_table
+from plant_fmu.sensors import noise_parameters
 
 HERE = Path(__file__).resolve().parent
 CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
@@ -52,8 +52,8 @@ FF_ZXY = {f"dob_ff_wn_{i}": 50.0 for i in (4, 5, 6)}  # x500.ssv's low-pass on z
 
 def one(profile, trigger, level, seed, controller):
     _, ang, pos, rate, vel, tc = level
-    r = run_inprocess(scenario(profile, controller={**controller, "trigger": trigger}),
-                      MeasurementNoise.levels(ang, pos, rate, vel, tc=tc, seed=seed))
+    r = run_inprocess(scenario(profile, controller={**controller, "trigger": trigger},
+                               plant=noise_parameters(ang, pos, rate, vel, tc=tc, seed=seed)))
     t = r["time"]
     return (np.abs(r["error"][t >= T_SETTLE]).max(0), r["n_tx"], 100 * r["saturated"][t >= T_SAT].mean(),
             float(np.abs(r["error"]).max()))
