@@ -71,6 +71,17 @@ def test_flight_profile_rotor_plant_bit_for_bit(fmus):
     assert _equal(runs[2], runs[3]) == []
 
 
+def test_measurement_noise_bit_for_bit(fmus):
+    """The flight profile with Gauss-Markov measurement noise over 1 s: the FMI 3.0 plant draws the
+    same noise (plant_fmu/sensors.py) and wires the same measured outputs."""
+    from plant_fmu.sensors import noise_parameters
+
+    sc = scenario("flight", t_stop=1.0, plant=noise_parameters(3e-4, 3e-4, 1e-3, 1e-3, tc=0.02, seed=9))
+    runs = {fmi: run_closed_loop(sc, fmu_dir=fmus, build_missing=False, fmi=fmi) for fmi in (2, 3)}
+    assert np.abs(runs[3]["plant.phi_dot_m"] - runs[3]["plant.phi_dot"]).max() > 1e-4
+    assert _equal(runs[2], runs[3]) == []
+
+
 def test_pooled_fmi3_instances_reset_to_the_same_run(fmus):
     """InstancePool resets the FMI 3.0 instances with fmi3Reset: a second run equals the first."""
     sc = Scenario(t_stop=0.3, h=0.001, controller={"trigger": "event"})
