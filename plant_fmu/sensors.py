@@ -9,7 +9,7 @@ held over the step (a controller samples once per step):
   a = exp(-dt/tc) with dt the time since the last point; the first point is drawn from the
   stationary distribution (an estimator's output is band-limited).
 The draws come from numpy's PCG64 seeded with `seed`; the generator's state and the last noise
-are the sampler's state (state() / from_state()), so an FMU state restores the same sequence.
+are the sampler's state (state() / restore()), so an FMU state restores the same sequence.
 """
 from __future__ import annotations
 
