@@ -166,7 +166,7 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         # dict updates of 18 attributes per step cost a third of the adapter's own time.
         pl = self._plant
         x = pl.x if x is None else x
-        m = x[:] if pl.sensor is None else pl.measured
+        m = x[:] if pl.sensor is None else pl.measure(x)  # a copy: x grows below
         x += pl.b
         x += m
         self._block = x  # the values of REAL_BLOCK, in its order

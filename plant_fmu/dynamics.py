@@ -224,7 +224,10 @@ class Plant:
     @property
     def measured(self) -> list[float]:
         """The 12 states as measured at the current time: x plus the current noise."""
-        x = self.x
+        return self.measure(self.x)
+
+    def measure(self, x: list[float]) -> list[float]:
+        """x (the current state, already read) as measured: x itself without noise."""
         if self.sensor is None:
             return x
         return (np.array(x) + self.sensor.n).tolist()

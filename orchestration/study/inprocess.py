@@ -36,7 +36,7 @@ def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
         t = k * h
         x = plant.x
         ref, ref_dot = paper_reference(t)
-        y = x if plant.sensor is None else plant.measured
+        y = plant.measure(x)
         out = ctrl.evaluate(t, tuple(y[:6]), tuple(y[6:]), ref, ref_dot)
         # true - eta_d: eta_d is what the controller made of its measurements
         error[k] = out.v1 if plant.sensor is None else out.v1 - plant.sensor.n[:6]
