@@ -94,6 +94,8 @@ PARAMETER_DOCS = {
     "dob_lead": ("s", "prediction horizon of the fed-forward disturbance estimate, d_hat + dob_lead d_hat'", CHANNELS),
     "dob_ff_wn": ("rad/s", "cutoff of the first-order low-pass on the observer's innovation in the fed-forward (2/wo + dob_lead) d_hat' term (0: off)", CHANNELS),
     "dob_tau": ("s", "actuator time constant in the disturbance observer's model (0: no lag)"),
+    "noise_k": ("1", "noise-aware trigger: the absolute threshold is at least noise_k times the noise sd estimated in beta (0: off, s2 as given)", CHANNELS),
+    "noise_tau": ("s", "time constant of the noise-aware trigger's running estimate of the noise sd in beta"),
     "u_switch": (_FORCE, "switching threshold: the trigger's relative band and eq. (15)'s inflation count |u| only up to u_switch (0: off)", CHANNELS),
     "band_share": ("1", "share of mu the trigger's relative band uses, in [0, 1]; eq. (15)'s inflation keeps 1 + mu (1: eqs. 16/27)", CHANNELS),
 }
@@ -142,6 +144,8 @@ OUTPUTS = (
        for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
     + [Var(f"Gamma_hat_{i}", "output", "continuous", "1", f"fuzzy weight-norm estimate Gamma_hat of channel {i} ({c}), eq. (14)")
        for i, c in enumerate(ATTITUDE, start=1)]
+    + [Var(f"s2_eff_{i}", "output", "continuous", u, f"absolute trigger threshold of channel {i} ({c}) at this sample: s2, or noise_k times the noise sd estimated in beta when larger")
+       for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
 )
 
 # The Real outputs at the current sample as indices into the kernels' output buffer (ob of
@@ -234,9 +238,18 @@ class EventTriggeredControllerAdapter(FmiGuard, FmuStateMixin, FastRealAccess, F
         return self._block
 
     def output(self):
-        """The control output at the current communication point (cached until an input changes)."""
+        """The control output at the current communication point (cached until an input changes).
+        Before fmi2ExitInitializationMode it is computed with the parameters set so far, so a
+        master that propagates initial values hands the plant the first command it will get (the
+        plant FMU starts its motors in steady state for it); with parameters not yet valid, with
+        the defaults (fmi2ExitInitializationMode then names the bad one)."""
         out = self._out
-        if out is None:
+        if out is None or self._phase != STEP:  # (a parameter set does not clear the cache)
+            if self._phase != STEP:
+                try:
+                    self._core = Controller(_collect_parameters(self))
+                except ValueError:
+                    self._core = Controller(ControllerParameters())
             eta, eta_dot, ref, ref_dot = self._sample(self._time)
             out = self._out = self._core.evaluate(self._time, eta, eta_dot, ref, ref_dot)
         return out
@@ -305,3 +318,5 @@ for _i in range(6):
     setattr(EventTriggeredControllerAdapter, f"Lambda_hat_{_i + 1}", property(lambda self, i=_i: self._core.Lambda_hat[i]))
 for _i in range(3):
     setattr(EventTriggeredControllerAdapter, f"Gamma_hat_{_i + 1}", property(lambda self, i=_i: self._core.Gamma_hat[i]))
+for _i in range(6):
+    setattr(EventTriggeredControllerAdapter, f"s2_eff_{_i + 1}", property(lambda self, i=_i: self._core.trigger_s2[i]))

@@ -51,6 +51,7 @@ _FLIGHT_VIEWS = (("u_sat", K.O_USAT, 6), ("u_cmd", K.O_CMD, 4), ("att_raw", K.O_
                  ("beta_clip", K.O_BCLIP, 6), ("u_app", K.O_UAPP, 6))
 _derivative = python_function(K.derivative)
 _attitude_reference = python_function(K.attitude_reference)
+_absolute_threshold = python_function(K.absolute_threshold)
 
 
 @dataclass
@@ -250,7 +251,7 @@ class Controller:
     def commit(self, out: ControlOutput) -> None:
         """Latch the transmission at t_k: u_a(t) = beta(t_k) until the next event (16)/(27)."""
         ob, ev = self._native(out)
-        K.commit(self._u_a, self._tx, ob, ev)
+        K.commit(self._P, self._A, self._u_a, self._tx, ob, ev, float(out.t))
         self.initialized = True
 
     # ------------------------------------------------------------------ state update
@@ -281,6 +282,13 @@ class Controller:
     @property
     def Gamma_hat(self) -> np.ndarray:
         return np.array(self._X[30:33])
+
+    @property
+    def trigger_s2(self) -> np.ndarray:
+        """The trigger's absolute threshold at the next sample, N (N m for psi): s2, or with
+        noise_k > 0 noise_k times the noise sd estimated in beta when that is larger."""
+        A = list(map(float, self._A))
+        return np.array([_absolute_threshold(self._Pl, A, i) for i in range(6)])
 
     @property
     def d_hat(self) -> np.ndarray:

@@ -38,7 +38,13 @@ N_STATES = 61
 # --- flight-profile constants A, set at the first sample: the offsets eta0 - ref(t0) and
 # eta_dot0 - ref_dot(t0) of (psi, z, x, y) and t0, for the shaped start
 A_OFF, A_DOFF, A_T0 = 0, 4, 8
-N_AUX = 9
+# --- then the trigger's noise estimate (noise_k > 0), updated at each commit (noise_estimate):
+# the running median q of |beta_k - 2 beta_k-1 + beta_k-2| (6), the last two betas (6, 6), how
+# many samples it has seen (at most 2) and the time of the last commit
+A_Q, A_B1, A_B2, A_NS, A_TP = 9, 15, 21, 27, 28
+N_AUX = 29
+# median of |d2| for white noise of sd sigma: d2 ~ N(0, 6 sigma^2), so 0.6745 sqrt(6) sigma
+D2_MEDIAN = 0.6744897501960817 * math.sqrt(6.0)
 
 # --- output buffer of one sample
 O_UA, O_BETA, O_A1, O_A2, O_V1, O_Z2, O_ETAD, O_ETADD, O_ETA, O_ETADOT = (6 * k for k in range(10))
@@ -57,15 +63,17 @@ N_SAMPLE = 20
 
 # --- parameters: per-channel vectors (6 entries each; k2, l2, h use the first 3), then scalars
 _VECTORS = ("R", "L1", "L2", "p1", "p2", "q1", "q2", "r1", "r2", "k1", "l1", "mu", "kappa", "s1", "s2",
-            "g_i", "g_rho", "k2", "l2", "h", "u_max", "dob_wn", "dob_lead", "u_switch", "mu_band", "dob_ff_wn")
+            "g_i", "g_rho", "k2", "l2", "h", "u_max", "dob_wn", "dob_lead", "u_switch", "mu_band", "dob_ff_wn",
+            "noise_k")
 (_R, _L1, _L2, _P1, _P2, _Q1, _Q2, _R1, _R2, _K1, _L1A, _MU, _KAPPA, _S1, _S2,
- _GI, _GRHO, _K2, _L2A, _H, _UMAX, _DOB, _DLEAD, _USW, _MUB, _DFF) = (6 * k for k in range(len(_VECTORS)))
+ _GI, _GRHO, _K2, _L2A, _H, _UMAX, _DOB, _DLEAD, _USW, _MUB, _DFF, _NK) = (6 * k for k in range(len(_VECTORS)))
 _SC = 6 * len(_VECTORS)
 (_N, _MG, _FLOOR, _TILT, _RD, _L1D, _L2D, _WIDTH, _SCHEME, _TRIGGER, _ATTSRC, _NSUB, _NC) = range(_SC, _SC + 13)
 # flight profile: scalars, then the rotor geometry (x_j, y_j, spin_j of the four rotors)
-(_BFORM, _GMAX, _FMAX, _KM, _ARM, _AW, _WND, _RATED, _TRAMP, _TKEEP, _ACCD, _DTAU, _MUBASE) = range(_SC + 13, _SC + 26)
-_ROTX, _ROTY, _SPIN = _SC + 26, _SC + 30, _SC + 34
-_CENTERS = _SC + 38  # the fuzzy centres follow
+(_BFORM, _GMAX, _FMAX, _KM, _ARM, _AW, _WND, _RATED, _TRAMP, _TKEEP, _ACCD, _DTAU, _MUBASE,
+ _NTAU) = range(_SC + 13, _SC + 27)
+_ROTX, _ROTY, _SPIN = _SC + 27, _SC + 31, _SC + 35
+_CENTERS = _SC + 39  # the fuzzy centres follow
 FTCFB, CFB, DSC = (float(SCHEMES.index(s)) for s in ("FTCFB", "CFB", "DSC"))
 TIME_TRIGGERED = float(TRIGGER_MODES.index("time"))
 TRANSMITTED = float(ATTITUDE_REFERENCE_SOURCES.index("transmitted"))
@@ -82,7 +90,8 @@ def pack_parameters(p: ControllerParameters) -> list[float]:
            "g_rho": tuple(g * r for g, r in zip(p.g_i, p.rho_c)), "k2": p.k2, "l2": p.l2, "h": p.h,
            "u_max": p.u_max, "dob_wn": p.dob_wn, "dob_lead": p.dob_lead,
            "u_switch": tuple(x if x > 0 else math.inf for x in p.u_switch),
-           "mu_band": tuple(m * k for m, k in zip(p.mu, p.band_share)), "dob_ff_wn": p.dob_ff_wn}
+           "mu_band": tuple(m * k for m, k in zip(p.mu, p.band_share)), "dob_ff_wn": p.dob_ff_wn,
+           "noise_k": p.noise_k}
     P = []
     for name in _VECTORS:
         v = [float(x) for x in vec[name]]
@@ -92,7 +101,7 @@ def pack_parameters(p: ControllerParameters) -> list[float]:
           float(ATTITUDE_REFERENCE_SOURCES.index(p.attitude_reference)), float(p.n_sub),
           float(len(p.fuzzy_centers))]
     P += [float(BETA_FORMS.index(p.beta_form)), p.Gamma_max, p.f_max, p.k_m, p.a, p.aw_gain, p.wn_d, p.rate_d,
-          p.t_ramp, p.thrust_keep, p.accel_d, p.dob_tau, float(MU_BASES.index(p.mu_base))]
+          p.t_ramp, p.thrust_keep, p.accel_d, p.dob_tau, float(MU_BASES.index(p.mu_base)), p.noise_tau]
     # rotor j at 45 + 90 j deg ("x") or 90 j deg ("plus") from the body x axis, spins alternating
     first = {"x": 45.0, "plus": 0.0}[p.rotor_layout]
     ROTOR_LAYOUTS.index(p.rotor_layout)  # the table above covers every layout
@@ -353,19 +362,22 @@ def laws(P, X, i, eta_i, eta_dot_i, eta_d, eta_d_dot, S, fuzzy, ob):
 
 
 @helper
-def trigger(P, i, u_a, always, ob, ev):
+def trigger(P, A, i, u_a, always, ob, ev):
     """Event of channel i (16)/(27) and the held input after it. With mu_base = "feedback" the
     relative threshold counts only the feedback share of the held input, u_a less the observer's
     feed-forward: that share is what the (1 + mu) of eq. (15) inflates, and a feed-forward that
     carries a bias or a loss of effectiveness would otherwise widen the band around it. With
     u_switch_i the relative share counts |base| only up to u_switch_i (Xing et al.'s switching
     threshold): a large transient command no longer widens the band with it. The band's relative
-    share is band_share_i mu_i (mu_band), the law's inflation stays mu_i."""
+    share is band_share_i mu_i (mu_band), the law's inflation stays mu_i. With noise_k_i > 0 the
+    absolute share is s2_i or noise_k_i times the noise sd estimated in beta, whichever is larger
+    (absolute_threshold)."""
     beta = ob[O_BETA + i]
     base = u_a[i]
     if P[_MUBASE] == FEEDBACK:
         base = u_a[i] - ob[O_FF + i]
-    fire = always or fires_on(beta, u_a[i], min(abs(base), P[_USW + i]), P[_MUB + i], P[_S2 + i])
+    fire = always or fires_on(beta, u_a[i], min(abs(base), P[_USW + i]), P[_MUB + i],
+                              absolute_threshold(P, A, i))
     ev[i] = fire
     ob[O_UA + i] = beta if fire else u_a[i]
 
@@ -380,6 +392,14 @@ def initialize(P, X, A, t, s, ob):
         A[A_OFF + k] = s[S_ETA + 2 + k] - s[S_REF + k]
         A[A_DOFF + k] = s[S_ETADOT + 2 + k] - s[S_REFDOT + k]
     A[A_T0] = t
+    for i in range(6):  # the noise estimate starts a hundredth of the way to lifting the band: a
+        # start-up transient cannot climb to it, noise climbs from there in 4.6 noise_tau
+        k = P[_NK + i]
+        A[A_Q + i] = 0.01 * max(P[_S2 + i], 1e-9) * D2_MEDIAN / k if k > 0.0 else 0.0
+        A[A_B1 + i] = 0.0
+        A[A_B2 + i] = 0.0
+    A[A_NS] = 0.0
+    A[A_TP] = t
     for i in range(2, 6):
         ob[O_ETAD + i], ob[O_ETADD + i] = shaped_reference(P, A, t, s, i - 2)
     for i in range(3, 6):
@@ -419,7 +439,7 @@ def _evaluate(P, X, A, u_a, tx, initialized, t, s, ob, ev):
     # position subsystem, eqs. (18)-(27)
     for i in range(3, 6):
         laws(P, X, i, s[S_ETA + i], s[S_ETADOT + i], ob[O_ETAD + i], ob[O_ETADD + i], 0.0, False, ob)
-        trigger(P, i, u_a, always, ob, ev)
+        trigger(P, A, i, u_a, always, ob, ev)
     # position-to-attitude conversion
     src = O_UA if P[_ATTSRC] == TRANSMITTED else O_BETA
     tau_T, phi_d, theta_d = attitude_reference(P, ob[src + 3], ob[src + 4], ob[src + 5], s[S_ETA + 2])
@@ -449,7 +469,7 @@ def _evaluate(P, X, A, u_a, tx, initialized, t, s, ob, ev):
     # attitude subsystem, eqs. (4)-(17)
     for i in range(3):
         laws(P, X, i, s[S_ETA + i], s[S_ETADOT + i], ob[O_ETAD + i], ob[O_ETADD + i], ob[O_S + i], True, ob)
-        trigger(P, i, u_a, always, ob, ev)
+        trigger(P, A, i, u_a, always, ob, ev)
     actuator_commands(P, s[S_ETA + 2], ob)
 
 
@@ -598,12 +618,44 @@ def _advance(P, X, ob, h, W):
                 X[_GAM + j] = min(X[_GAM + j], gmax)
 
 
-def _commit(u_a, tx, ob, ev):
-    """Latch the transmission: u_a = held inputs of the sample, count the events."""
+def _commit(P, A, u_a, tx, ob, ev, t):
+    """Latch the transmission: u_a = held inputs of the sample, count the events; update the
+    trigger's noise estimate with the sample's beta."""
     for i in range(6):
         u_a[i] = ob[O_UA + i]
         if ev[i]:
             tx[i] += 1
+    noise_estimate(P, A, ob, t)
+
+
+@helper
+def absolute_threshold(P, A, i):
+    """The trigger's absolute share for channel i: s2_i, or with noise_k_i > 0 at least noise_k_i
+    times the noise sd in beta_i that noise_estimate tracks (q / D2_MEDIAN)."""
+    s2 = P[_S2 + i]
+    if P[_NK + i] > 0.0:
+        s2 = max(s2, P[_NK + i] * A[A_Q + i] / D2_MEDIAN)
+    return s2
+
+
+@helper
+def noise_estimate(P, A, ob, t):
+    """Running median q of |d2| = |beta_k - 2 beta_k-1 + beta_k-2| per channel with noise_k > 0.
+    q is multiplied by exp(dt/noise_tau) when |d2| is above it and divided by it when below, so it
+    settles where half the samples are above. The second difference takes out a smooth beta (it
+    leaves h^2 beta'') and keeps white noise (sd sqrt(6) sigma); a median, not a mean, so the jump
+    of a transient or of an event moves q by one step only."""
+    rate = (t - A[A_TP]) / P[_NTAU]
+    for i in range(6):
+        if P[_NK + i] > 0.0:
+            b = ob[O_BETA + i]
+            if A[A_NS] >= 2.0:
+                d2 = abs(b - 2.0 * A[A_B1 + i] + A[A_B2 + i])
+                A[A_Q + i] *= math.exp(rate if d2 > A[A_Q + i] else -rate)
+            A[A_B2 + i] = A[A_B1 + i]
+            A[A_B1 + i] = b
+    A[A_NS] = min(A[A_NS] + 1.0, 2.0)
+    A[A_TP] = t
 
 
 # Entry points, called from Python (compiled at import under numba).
@@ -616,4 +668,4 @@ else:
     evaluate = entry(_t.void(_vec, _vec, _vec, _vec, _t.int64[::1], _t.boolean, _t.float64, _sample, _vec,
                              _t.boolean[::1]))(_evaluate)
     advance = entry(_t.void(_vec, _vec, _vec, _t.float64, _t.float64[:, ::1]))(_advance)
-    commit = entry(_t.void(_vec, _t.int64[::1], _vec, _t.boolean[::1]))(_commit)
+    commit = entry(_t.void(_vec, _vec, _vec, _t.int64[::1], _vec, _t.boolean[::1], _t.float64))(_commit)

@@ -144,6 +144,12 @@ class ControllerParameters:
     # time constant of the actuators as the observer models them: the applied input reaches the
     # vehicle through a first-order lag (the rotors' motor lag); 0: no lag
     dob_tau: float = 0.0  # s
+    # noise-aware trigger: the absolute threshold is s2_i or noise_k_i times the sd of the noise in
+    # beta_i, whichever is larger; that sd is tracked online (a running median of beta's second
+    # difference, time constant noise_tau), so the trigger does not transmit the measurement noise
+    # the law passes. 0: off (s2_i as given)
+    noise_k: tuple[float, ...] = field(default=_rep(0.0))  # 1
+    noise_tau: float = 0.1  # s
     # switching threshold (Xing, Wen, Liu, Su, Cai, IEEE TAC 62(4), 2017): the trigger's relative
     # share grows with |base| only up to u_switch_i, above which the band is the fixed
     # mu_i u_switch_i + s2_i; eq. (15)'s inflation follows it, beta = -(a + mu_i sat(a, u_switch_i))
@@ -237,5 +243,8 @@ def validate(c: ControllerParameters) -> None:
         _check(f"u_switch_{i}", x, x >= 0, "[0, inf) (0: off)")
     for i, x in enumerate(c.band_share, start=1):
         _check(f"band_share_{i}", x, 0 <= x <= 1, "[0, 1] (1: eqs. (16)/(27))")
+    for i, x in enumerate(c.noise_k, start=1):
+        _check(f"noise_k_{i}", x, math.isfinite(x) and x >= 0, "[0, inf) (0: off)")
+    _check("noise_tau", c.noise_tau, math.isfinite(c.noise_tau) and c.noise_tau > 0, "(0, inf)")
     _check("dob_tau", c.dob_tau, math.isfinite(c.dob_tau) and c.dob_tau >= 0, "[0, inf) (0: no lag)")
     _check("t_ramp", c.t_ramp, math.isfinite(c.t_ramp) and c.t_ramp >= 0, "[0, inf) (0: off)")

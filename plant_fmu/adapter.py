@@ -10,8 +10,8 @@ The measured outputs phi_m .. y_dot_m are the state plus the measurement noise
 point; with every sd at 0 they are the state.
 
 FMU state (fmi2Get/SetFMUstate, fmi2(De)SerializeFMUstate, fmu_common/state.py): the parameters
-the plant was built with, x, t, the motor thrusts s (rotors), the u_f/b/rotor-output caches and
-their staleness, the noise generator and the current noise, the start time and the failure flag,
+the plant was built with, x, t, the motor thrusts s (rotors) and whether they still follow the
+command (before the first step), the u_f/b/rotor-output caches and their staleness, the noise generator and the current noise, the start time and the failure flag,
 plus every parameter and input value.
 """
 from __future__ import annotations
@@ -131,6 +131,10 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
     # every variable before it (fmu_common.fmi3, for the FMI 3.0 classes that share this one's
     # behaviour) finds them defined; a tuple, so nothing can write into this shared default
     _block = (0.0,) * len(REAL_BLOCK)
+    # with rotors, until the first step the motors stay in steady state for the current command:
+    # a master sets the first command after fmi2ExitInitializationMode (Gauss-Seidel) or not at all
+    # in initialization mode, and the vehicle should not start from the command's start value
+    _motors_follow = False
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -142,6 +146,8 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
     # outputs with direct feedthrough are properties read by the registered getters
     def _faulted(self, i: int) -> float:
         if self._stale:  # recomputed once per change of inputs or state, not per variable
+            if self._motors_follow:
+                self._plant.start_rotors(self.tau_T, self._torques())
             self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
             self._stale = False
         return self._plant.u_f[i]
@@ -182,6 +188,7 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         pl = self._plant
         return {"params": dataclass_to_plain(pl.p), "x": list(pl.x), "t": pl.t, "s": pl.s,
                 "u_f": list(pl.u_f), "b": list(pl.b), "r": pl.r, "stale": self._stale,
+                "motors_follow": self._motors_follow,
                 "noise": None if pl.sensor is None else pl.sensor.state(),
                 "start_time": getattr(self, "_start_time", None),
                 "failure": self._failure, "phase": self._phase}
@@ -208,6 +215,7 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         def install():
             self._plant = plant
             self._stale = bool(s["stale"])
+            self._motors_follow = bool(s.get("motors_follow", False))
             if s["start_time"] is None:
                 self.__dict__.pop("_start_time", None)
             else:
@@ -223,6 +231,7 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         self._plant.t = getattr(self, "_start_time", 0.0)
         if self._plant.rotors:  # the motors start in steady state for the first command
             self._plant.start_rotors(self.tau_T, self._torques())
+        self._motors_follow = self._plant.rotors
         # u_f and b at t0 for the current inputs; later input changes mark them stale
         self._plant.update_outputs(self._plant.t, self.tau_T, self._torques(), self._virtual())
         self._stale = False
@@ -232,6 +241,9 @@ class QuadrotorPlantAdapter(FmiGuard, FmuStateMixin, FastRealAccess, Fmi2Slave):
         u = _inputs_of(self)
         if not math.isfinite(sum(u)):  # a finite sum: every input is finite; else name the first
             check_finite_inputs(self, _INPUT_NAMES, current_time)
+        if self._motors_follow:  # the first step: from steady state for its command
+            self._plant.start_rotors(u[0], u[1:4])
+            self._motors_follow = False
         x = self._plant.step(current_time, step_size, u[0], u[1:4], u[4:7])
         if not math.isfinite(sum(x)):
             for name, v in zip(STATE_NAMES, x):

@@ -81,6 +81,7 @@ def _exit_initialization_mode(self):
                                  f"Exchange plant (valid: t_stuck_{j} = 1e300, never, or tau_motor > 0; "
                                  "use QuadrotorPlant_fmi3.fmu)")
     _cs_exit(self)  # with rotors: the motors start in steady state for the first command (start_rotors)
+    self._motors_follow = False  # the integrator owns the motor states from here (no first step)
     self._plant.t = self.time
     self._stale = True
 

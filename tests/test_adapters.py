@@ -55,6 +55,21 @@ def _refused(slave, call, pattern):
     assert re.search(pattern, str(later.value))
 
 
+def test_controller_outputs_in_initialization_mode_use_the_parameters_set():
+    """A master that propagates initial values reads the controller's outputs before
+    fmi2ExitInitializationMode: they are computed with the parameters set so far (m = 3 kg: the
+    hover command is 3 g, not the default 2 g), with the defaults while the parameters are not
+    valid, and the exit then names the bad one."""
+    c = EventTriggeredControllerAdapter(instance_name="ctrl")
+    c.enter_initialization_mode()
+    assert _get(c, "tau_T") == pytest.approx(2.0 * 9.8, rel=1e-12)
+    _set(c, "m", 3.0)
+    assert _get(c, "tau_T") == pytest.approx(3.0 * 9.8, rel=1e-12)
+    _set(c, "s1_1", 0.1)  # below s2_1/(1 - mu_1)
+    assert _get(c, "tau_T") == pytest.approx(2.0 * 9.8, rel=1e-12)
+    _refused(c, c.exit_initialization_mode, r"controller parameter s1_1 = 0\.1 is outside the valid range")
+
+
 def test_plant_adapter_refuses_bad_rho_with_its_name():
     p = QuadrotorPlantAdapter(instance_name="plant")
     _set(p, "rho_2", 1.5)

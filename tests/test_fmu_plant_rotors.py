@@ -109,6 +109,47 @@ def test_fmu_state_round_trips_the_motor_states(fmu_dir):
         fresh.close()
 
 
+def _in_initialization(fmu_dir, name: str, params: dict) -> FmuInstance:
+    """A plant instance in initialization mode with params set (closed again if that fails)."""
+    inst = FmuInstance(fmu_path(PLANT, fmu_dir), name)
+    try:
+        inst.instantiate()
+        inst.setup(0.0, 1.0)
+        inst.enter_init()
+        inst.set_parameters(params)
+    except BaseException:
+        inst.close()
+        raise
+    return inst
+
+
+def test_motors_start_in_steady_state_for_the_command_of_the_first_step(fmu_dir):
+    """The x500 (hover 20.23 N, not the tau_T start value 19.6 N), its command set only after
+    fmi2ExitInitializationMode, as a Gauss-Seidel master does: the rotor outputs at t0 and the
+    first steps are those of motors started for that command (the core Plant's start_rotors),
+    so the vehicle holds its height; until this was fixed the motors started at 19.6 N and the
+    x500 sank 2.8 um in the first 5 ms step (docs/FLIGHT.md)."""
+    params = {**vehicles.load("x500"), "d_scale": 0.0, **{f"rho_{i}": 1.0 for i in range(1, 7)},
+              **{f"b_onset_{i}": 1e9 for i in range(1, 7)}}
+    core = Plant(replace_flat(PlantParameters(), params))
+    hover = core.p.m * core.p.g
+    inst = _in_initialization(fmu_dir, "rotors_first", params)
+    try:
+        inst.exit_init()
+        inst.set(["tau_T"], [hover])
+        np.testing.assert_allclose(inst.get(ROTOR_OUT[:4]), [hover / 4] * 4, rtol=1e-12)
+        for k in range(20):
+            inst.do_step(k * 0.005, 0.005)
+        z, z_dot = inst.get(["z", "z_dot"])
+    finally:
+        inst.close()
+    core.start_rotors(hover, (0.0, 0.0, 0.0))
+    for k in range(20):
+        core.step(k * 0.005, 0.005, hover, (0.0, 0.0, 0.0))
+    assert (z, z_dot) == (core.x[3], core.x[9])
+    assert abs(z - core.p.eta0[3]) < 1e-9 and abs(z_dot) < 1e-9
+
+
 @pytest.mark.parametrize("params, match", [
     ({"actuation": "rotors", "form": "channel"}, r"form = 'channel' cannot be combined with actuation = 'rotors'"),
     ({"actuation": "rotors", "rho_r_2": 1.5}, r"plant parameter rho_r_2 = 1\.5 is outside the valid range \[0, 1\]"),
@@ -116,12 +157,8 @@ def test_fmu_state_round_trips_the_motor_states(fmu_dir):
 ])
 def test_bad_rotor_parameters_refused_at_initialization(fmu_dir, params, match):
     """fmi2ExitInitializationMode refuses, naming the parameter, its value and the valid range."""
-    inst = FmuInstance(fmu_path(PLANT, fmu_dir), "rotors_bad")
+    inst = _in_initialization(fmu_dir, "rotors_bad", params)
     try:
-        inst.instantiate()
-        inst.setup(0.0, 1.0)
-        inst.enter_init()
-        inst.set_parameters(params)
         with pytest.raises(FmuError, match=match):
             inst.exit_init()
     finally:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import struct
 
+import numpy as np
 import pytest
 from fmpy import read_model_description
 
@@ -26,16 +27,21 @@ CONTROLLER_PARAMS = {"mu_1": 0.4}
 # with measurement noise (Gauss-Markov, so the state carries the noise generator and the last draw)
 NOISY_PARAMS = {**PLANT_PARAMS, **{f"sd_eta_{i}": 3e-4 for i in range(1, 7)},
                 **{f"sd_eta_dot_{i}": 1e-3 for i in range(1, 7)}, "noise_tc": 0.02, "noise_seed": 5}
+# and the noise-aware trigger on, quick enough that its estimate lifts bands before the snapshot
+# (on roll, pitch, yaw: the paper's gains pass this noise at about 100 times s2 into beta)
+NOISY_CONTROLLER = {**CONTROLLER_PARAMS, **{f"noise_k_{i}": 2.0 for i in range(1, 4)}, "noise_tau": 0.01}
 
 
 class Loop:
     """controller -> plant Gauss-Seidel loop of the scenario, step by step."""
 
-    def __init__(self, fmu_dir, tag: str, *, initialize: bool = True, plant_params=PLANT_PARAMS):
+    def __init__(self, fmu_dir, tag: str, *, initialize: bool = True, plant_params=PLANT_PARAMS,
+                 controller_params=CONTROLLER_PARAMS):
         self.c = FmuInstance(fmu_path(CONTROLLER, fmu_dir), f"controller_{tag}")
         self.p = FmuInstance(fmu_path(PLANT, fmu_dir), f"plant_{tag}")
         self.k = 0
-        for inst, params in ((self.c, CONTROLLER_PARAMS), (self.p, plant_params)):
+        self.controller_params = controller_params
+        for inst, params in ((self.c, controller_params), (self.p, plant_params)):
             inst.instantiate()
             inst.setup(0.0, 10.0)
             inst.enter_init()
@@ -93,14 +99,16 @@ class Loop:
         self.p.close()
 
 
-@pytest.fixture(params=[PLANT_PARAMS, NOISY_PARAMS], ids=["exact", "noise"])
+@pytest.fixture(params=[(PLANT_PARAMS, CONTROLLER_PARAMS), (NOISY_PARAMS, NOISY_CONTROLLER)], ids=["exact", "noise"])
 def loop(fmu_dir, request):
-    lp = Loop(fmu_dir, "a", plant_params=request.param)
-    lp.communicate()
-    lp.read()
-    lp.step(N_BEFORE)
-    yield lp
-    lp.close()
+    lp = Loop(fmu_dir, "a", plant_params=request.param[0], controller_params=request.param[1])
+    try:
+        lp.communicate()
+        lp.read()
+        lp.step(N_BEFORE)
+        yield lp
+    finally:  # also when the loop failed, so the next test can take the instance names
+        lp.close()
 
 
 @pytest.mark.parametrize("spec", [PLANT, CONTROLLER], ids=lambda s: s.model_name)
@@ -111,6 +119,9 @@ def test_capability_flags_declared(fmu_dir, spec):
 
 
 def test_get_set_state_replays_bitwise(loop):
+    if "noise_k_1" in loop.controller_params:  # the estimate the state must carry is live
+        s2 = np.array(loop.c.get([f"s2_{i}" for i in range(1, 7)]))
+        assert np.any(np.array(loop.c.get([f"s2_eff_{i}" for i in range(1, 7)])) > s2)
     states = (loop.c.get_state(), loop.p.get_state())
     k0, at_snapshot = loop.k, loop.read()
     first = loop.step(K)
@@ -196,8 +207,6 @@ def _jacobi_by_hand(fmu_dir, n_steps: int, h: float = H):
     """The container's schedule, replayed through FmuInstance: plant initialized first, then the
     controller with x(t0); each step sets every input from the outputs read after the previous
     step, steps both from t_k = k h, reads every output."""
-    import numpy as np
-
     from orchestration.study.scenario import STATES
     c = FmuInstance(fmu_path(CONTROLLER, fmu_dir), "controller_jacobi")
     p = FmuInstance(fmu_path(PLANT, fmu_dir), "plant_jacobi")
@@ -238,8 +247,6 @@ def test_container_validates_and_declares_its_interface(container):
 
 
 def test_container_is_the_jacobi_loop(container_run, fmu_dir):
-    import numpy as np
-
     from orchestration.study.scenario import STATES, Scenario, run_closed_loop
     got = np.array([container_run[f"plant.{s}"] for s in STATES]).T
     assert len(got) == 1001 and container_run["time"][-1] == pytest.approx(1.0)

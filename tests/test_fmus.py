@@ -61,23 +61,30 @@ def test_fmus_reproduce_the_in_process_cores(paper_run):
         assert int(paper_run[f"controller.event_{i + 1}"][:-1].sum()) == ref["n_tx"][i]
 
 
-def test_measurement_noise_through_the_fmus(fmu_dir):
+@pytest.mark.parametrize("profile, sd", [("flight", 3e-4), ("x500", 1e-3)])
+def test_measurement_noise_through_the_fmus(fmu_dir, profile, sd):
     """The plant FMU's measured outputs carry the noise (plant_fmu/sensors.py) and the master
-    wires them to the controller: 2 s of the flight profile with white noise through fmpy give the
+    wires them to the controller: 2 s of a flight profile with white noise through fmpy give the
     in-process loop's v1 and transmissions, and the reported errors are the true ones (v1 less
-    the noise: results.tracking_error, the in-process "error")."""
+    the noise: results.tracking_error, the in-process "error"). On the x500 (noise_k, L3 noise)
+    the noise-aware trigger has lifted bands above s2 (output s2_eff) within the 2 s."""
     from dataclasses import replace
 
     from orchestration.study.profiles import scenario
     from orchestration.study.results import tracking_error
     from plant_fmu.sensors import noise_parameters
 
-    sc = replace(scenario("flight", plant=noise_parameters(3e-4, 3e-4, 1e-3, 1e-3, seed=4)), t_stop=2.0)
+    sc = replace(scenario(profile, plant=noise_parameters(sd, sd, 1e-3 if sd < 1e-3 else 5e-3, 1e-3 if sd < 1e-3 else 5e-3, seed=4)),
+                 t_stop=2.0)
     res = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False,
-                          record=[f"controller.v1_{i}" for i in range(1, 7)] + [f"controller.event_{i}" for i in range(1, 7)])
+                          record=[f"controller.v1_{i}" for i in range(1, 7)] + [f"controller.event_{i}" for i in range(1, 7)]
+                          + [f"controller.s2_eff_{i}" for i in range(1, 7)])
     ref = run_inprocess(sc)
     n = len(ref["time"])
-    assert 2.4e-4 < np.std(res["plant.x_m"] - res["plant.x"]) < 3.6e-4
+    assert 0.8 * sd < np.std(res["plant.x_m"] - res["plant.x"]) < 1.2 * sd
+    s2 = np.array([sc.controller[f"s2_{i}"] for i in range(1, 7)])
+    lifted = np.array([res[f"controller.s2_eff_{i}"][-1] for i in range(1, 7)]) > s2
+    assert lifted.any() == (profile == "x500"), lifted
     for i in range(6):
         np.testing.assert_allclose(res[f"controller.v1_{i + 1}"][:n], ref["v1"][:, i], rtol=0, atol=1e-9)
         np.testing.assert_allclose(tracking_error(res, i + 1)[:n], ref["error"][:, i], rtol=0, atol=1e-9)
@@ -105,15 +112,16 @@ def test_fault_free_run_matches_nominal_plant(fmu_dir, paper_run):
 def test_every_output_is_recorded_by_default(paper_run, fmu_dir):
     """The master records every output of both FMUs when no record list is given (the
     benchmark's "all outputs" row): 41 of the plant (24, the rotor outputs f_1..f_4 and
-    mixer_saturated, and the 12 measured states phi_m .. y_dot_m) and 53 of the controller (45,
-    and phi_d_raw, theta_d_raw, u_sat_1..6 of the flight profile), 94 in all."""
+    mixer_saturated, and the 12 measured states phi_m .. y_dot_m) and 59 of the controller (45,
+    phi_d_raw, theta_d_raw, u_sat_1..6 of the flight profile and the noise-aware trigger's
+    s2_eff_1..6), 100 in all."""
     outputs = {spec.model_name: [v.name for v in read_model_description(str(fmu_path(spec, fmu_dir))).modelVariables
                                  if v.causality == "output"] for spec in (PLANT, CONTROLLER)}
-    assert {k: len(v) for k, v in outputs.items()} == {PLANT.model_name: 41, CONTROLLER.model_name: 53}
+    assert {k: len(v) for k, v in outputs.items()} == {PLANT.model_name: 41, CONTROLLER.model_name: 59}
     names = [n for n in paper_run.dtype.names if n != "time"]
     assert sorted(names) == sorted([f"plant.{n}" for n in outputs[PLANT.model_name]]
                                    + [f"controller.{n}" for n in outputs[CONTROLLER.model_name]])
-    assert len(names) == 94
+    assert len(names) == 100
 
 
 @pytest.mark.parametrize("comp, name, value, pattern", [

@@ -1,14 +1,18 @@
 """Measurement noise (plant_fmu/sensors.py, the plant's sd_eta / sd_eta_dot / noise_tc /
 noise_seed): off means the noiseless loop, the noise has the statistics asked for, the reported
-errors are the true ones, bad settings are refused by name, and the README's findings on noise
-hold (in-process, orchestration/study/inprocess.py; the FMU tier is in tests/test_fmus.py)."""
+errors are the true ones, bad settings are refused by name, the controller's noise-aware
+trigger (noise_k) finds the noise and leaves a noiseless flight alone, and the README's findings
+on noise hold (in-process, orchestration/study/inprocess.py; the FMU tier is in tests/test_fmus.py)."""
 import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from controller_fmu import kernels as K
+from controller_fmu.parameters import ControllerParameters
 from controller_fmu.reference import paper_reference
+from fmu_common.accel import python_function
 from fmu_common.tables import replace_flat
 from orchestration.study.inprocess import run_inprocess
 from orchestration.study.profiles import scenario
@@ -20,6 +24,8 @@ L1 = noise_parameters(1e-4, 1e-4, 5e-4, 5e-4)  # rad, m, rad/s, m/s (docs/FLIGHT
 L3 = noise_parameters(1e-3, 1e-3, 5e-3, 5e-3)
 TABLE2 = np.array([712, 1636, 367, 271, 246, 260])
 FF_OFF = {f"dob_ff_wn_{i}": 0.0 for i in range(1, 7)}
+NK_OFF = {f"noise_k_{i}": 0.0 for i in range(1, 7)}  # x500.ssv's noise-aware trigger off
+_noise_estimate = python_function(K.noise_estimate)
 
 
 def _short(profile="flight", t_stop=1.0, plant=None, **controller):
@@ -92,20 +98,83 @@ def test_bad_noise_settings_are_named(start, words):
 def test_x500_dob_ff_wn_keeps_the_trigger_under_table_2_at_l1():
     """README and docs/FLIGHT.md ("Measurement noise"): with L1 white noise, x500.ssv (dob_ff_wn
     50 rad/s on z, x, y) transmits under Table 2 on every channel; without the low-pass the x
-    trigger fires more than twice Table 2's count (medians over 10 seeds: 187 with it, 851 without)."""
-    with_ff = run_inprocess(scenario("x500", plant=L1))["n_tx"]
+    trigger fires more than twice Table 2's count (medians over 10 seeds: 187 with it, 851 without).
+    Both with the noise-aware trigger off, which by itself also keeps x under Table 2."""
+    with_ff = run_inprocess(scenario("x500", plant=L1, controller=NK_OFF))["n_tx"]
     assert np.all(with_ff <= TABLE2), with_ff
-    off = run_inprocess(scenario("x500", plant=L1, controller=FF_OFF))["n_tx"]
+    off = run_inprocess(scenario("x500", plant=L1, controller={**FF_OFF, **NK_OFF}))["n_tx"]
     assert off[4] > 2 * TABLE2[4], off
 
 
 def test_findings_on_noise_at_l3():
-    """README ("Known limits") and docs/FLIGHT.md: with L3 white noise the x500's trigger floods
-    (x: measured about 1700 transmissions, Table 2: 246) while its errors hold, and the flight
-    profile on paper_x saturates its mixer most of the time (measured about 87 %)."""
-    r = run_inprocess(scenario("x500", plant=L3))
-    after = r["time"] >= 12.0
-    assert r["n_tx"][4] > 2 * TABLE2[4]
-    assert np.abs(r["error"][after, 3:]).max() < 0.05
+    """README ("Known limits") and docs/FLIGHT.md: with L3 white noise (seed 0), x500.ssv
+    (noise_k 4 on the attitude, 8 on z, x, y) keeps every channel under Table 2 and the errors
+    within the targets (over 10 seeds the medians; roll's largest is 728); with its noise-aware
+    trigger off the x trigger floods (median 1724 transmissions, Table 2: 246) while the errors
+    hold; the flight profile on paper_x saturates its mixer most of the time (median 87 %)."""
+    for controller, floods in ((None, False), (NK_OFF, True)):
+        r = run_inprocess(scenario("x500", plant=L3, controller=controller))
+        after = r["time"] >= 12.0
+        assert np.abs(r["error"][after, 3:]).max() < 0.05
+        assert np.abs(r["error"][after, :3]).max() < 0.05
+        if floods:
+            assert r["n_tx"][4] > 2 * TABLE2[4], r["n_tx"]
+        else:
+            assert np.all(r["n_tx"] <= TABLE2), r["n_tx"]
     r = run_inprocess(scenario("flight", plant=L3))
     assert r["saturated"][r["time"] >= 2.0].mean() > 0.5
+
+
+def _track(beta, h=0.005, k=4.0, tau=0.1, s2=0.1):
+    """The noise-aware trigger's estimate (kernels.noise_estimate) fed the sequence beta (n, 6):
+    its sd estimate q / D2_MEDIAN after every sample."""
+    P = K.pack_parameters(ControllerParameters(noise_k=(k,) * 6, noise_tau=tau, s2=(s2,) * 6,
+                                               s1=(3 * s2,) * 6))
+    A, ob = [0.0] * K.N_AUX, [0.0] * K.N_OUT
+    for i in range(6):
+        A[K.A_Q + i] = 0.01 * s2 * K.D2_MEDIAN / k  # where kernels.initialize starts it
+    out = np.empty_like(beta)
+    for j, row in enumerate(beta):
+        ob[K.O_BETA:K.O_BETA + 6] = row.tolist()
+        _noise_estimate(P, A, ob, j * h)
+        out[j] = np.array(A[K.A_Q:K.A_Q + 6]) / K.D2_MEDIAN
+    return out
+
+
+def test_noise_estimate_finds_the_sd_of_white_noise_on_a_moving_signal():
+    """On a 1 Hz swing of amplitude 1 plus white noise of sd
+    0.01..0.3, the estimate settles within 15 % of the sd in 2 s; 2 % of samples 50 times off
+    (a transient, the jump of an event; each spoils three second differences) move it by less
+    than 15 %; without noise it stays under the swing's curvature, a tenth of the smallest sd."""
+    rng = np.random.default_rng(0)
+    t = 0.005 * np.arange(4000)
+    sd = np.array([0.01, 0.03, 0.1, 0.3, 0.05, 0.2])
+    smooth = np.sin(2 * np.pi * t)[:, None] * np.ones(6)
+    noise = rng.standard_normal((len(t), 6)) * sd
+    est = _track(smooth + noise)
+    late = t >= 2.0
+    np.testing.assert_allclose(np.median(est[late], 0), sd, rtol=0.15)
+    spikes = (rng.random((len(t), 6)) < 0.02) * 50 * sd * rng.choice((-1, 1), (len(t), 6))
+    np.testing.assert_allclose(np.median(_track(smooth + noise + spikes)[late], 0), np.median(est[late], 0), rtol=0.15)
+    # without noise it sees only the curvature, h^2 |beta''| <= 0.005^2 (2 pi)^2 = 1e-3
+    assert _track(smooth)[late].max() < 0.005 ** 2 * (2 * np.pi) ** 2 < 0.1 * sd.min()
+
+
+def test_noise_aware_trigger_leaves_the_noiseless_x500_flight_unchanged():
+    """docs/evidence/flight/DESIGN_x500.md #10: without noise the x500's band never lifts above s2
+    in its nominal flight at 5 ms, so x500.ssv with noise_k flies exactly as with it off."""
+    a = run_inprocess(scenario("x500"))
+    b = run_inprocess(scenario("x500", controller=NK_OFF))
+    assert np.array_equal(a["n_tx"], b["n_tx"]) and np.array_equal(a["error"], b["error"])
+
+
+@pytest.mark.parametrize("start, words", [
+    ({"noise_k_2": -1.0}, ["noise_k_2", "-1.0", "[0, inf)"]),
+    ({"noise_k_6": math.inf}, ["noise_k_6", "inf"]),
+    ({"noise_tau": 0.0}, ["noise_tau", "0.0", "(0, inf)"]),
+])
+def test_bad_noise_aware_trigger_settings_are_named(start, words):
+    with pytest.raises(ValueError) as e:
+        replace_flat(ControllerParameters(), start)
+    for w in words:
+        assert w in str(e.value)

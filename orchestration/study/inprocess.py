@@ -38,6 +38,12 @@ def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
         ref, ref_dot = paper_reference(t)
         y = plant.measure(x)
         out = ctrl.evaluate(t, tuple(y[:6]), tuple(y[6:]), ref, ref_dot)
+        # as the FMUs are wired: the sent commands (tau_T, tau_phi, tau_theta, tau_psi), and u_a_4..6
+        # for the channel plant form
+        c, u = out.u_cmd.tolist(), out.u_a.tolist()
+        if k == 0 and plant.rotors:  # as the plant FMU leaves initialization: the motors in steady
+            plant.start_rotors(c[0], (c[1], c[2], c[3]))  # state for the first command
+            plant.update_outputs(t, c[0], (c[1], c[2], c[3]), (u[3], u[4], u[5]))
         # true - eta_d: eta_d is what the controller made of its measurements
         error[k] = out.v1 if plant.sensor is None else out.v1 - plant.sensor.n[:6]
         eta[k] = x[:6]; v1[k] = out.v1; u_a[k] = out.u_a; saturated[k] = plant.mixer_saturated
@@ -45,9 +51,6 @@ def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
             break
         ctrl.commit(out)
         ctrl.advance(t, h, out)
-        # as the FMUs are wired: the sent commands (tau_T, tau_phi, tau_theta, tau_psi), and u_a_4..6
-        # for the channel plant form
-        c, u = out.u_cmd.tolist(), out.u_a.tolist()
         plant.step(t, h, c[0], (c[1], c[2], c[3]), (u[3], u[4], u[5]))
     return {"time": h * np.arange(n + 1), "eta": eta, "v1": v1, "u_a": u_a, "n_tx": ctrl.transmissions.copy(),
             "error": error, "saturated": saturated}

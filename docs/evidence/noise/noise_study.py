@@ -5,9 +5,10 @@ controller measures eta + n and eta_dot + n (the plant's measured outputs, plant
 one sequence per signal and seed, white (a new draw every 5 ms sample) or first-order
 Gauss-Markov (correlation time tc). The two cores run in-process (orchestration/study/inprocess.py,
 the master's Gauss-Seidel order, no FMI layer), the physical scenario of each profile at 5 ms,
-both trigger modes, 10 seeds per setting; x500.ssv with and without its dob_ff_wn (the
-low-pass on the observer's innovation), flight.ssv with and without it. Errors are true (plant state against eta_d), not what
-the controller measured. Run from the repository root (about 3 min on one core):
+both trigger modes, 10 seeds per setting; x500.ssv as shipped, without its noise-aware trigger
+(noise_k), without that and its dob_ff_wn (the low-pass on the observer's innovation), and with
+larger noise_k; flight.ssv as shipped, with the x500's dob_ff_wn and with noise_k. Errors are true (plant state against eta_d), not what
+the controller measured. Run from the repository root (about 6 min on one core):
 
     python docs/evidence/noise/noise_study.py
 
@@ -48,6 +49,10 @@ SOURCES = [
 
 FF_OFF = {f"dob_ff_wn_{i}": 0.0 for i in range(1, 7)}  # the observer's innovation as measured
 FF_ZXY = {f"dob_ff_wn_{i}": 50.0 for i in (4, 5, 6)}  # x500.ssv's low-pass on z, x, y
+NK_OFF = {f"noise_k_{i}": 0.0 for i in range(1, 7)}  # the noise-aware trigger off
+NK_X500 = {**{f"noise_k_{i}": 4.0 for i in (1, 2, 3)}, **{f"noise_k_{i}": 8.0 for i in (4, 5, 6)}}  # x500.ssv's
+NK_ATT = {f"noise_k_{i}": 4.0 for i in (1, 2, 3)}  # on roll, pitch, yaw only
+NK_COLOURED = {**{f"noise_k_{i}": 10.0 for i in (1, 2, 3)}, **{f"noise_k_{i}": 20.0 for i in (4, 5, 6)}}
 
 
 def one(profile, trigger, level, seed, controller):
@@ -91,8 +96,12 @@ def main():
     for profile, title, levels, ctrl in (
             ("flight", "flight.ssv on paper_x", LEVELS + SOURCES, {}),
             ("flight", "flight.ssv on paper_x with the x500's dob_ff_wn (50 rad/s on z, x, y; not shipped)", LEVELS[:4], FF_ZXY),
-            ("x500", "x500.ssv on the x500 (dob_ff_wn 50 rad/s on z, x, y)", LEVELS, {}),
-            ("x500", "x500.ssv on the x500 without dob_ff_wn (as before it; dob_ff_wn 0)", LEVELS, FF_OFF)):
+            ("flight", "flight.ssv on paper_x with the x500's noise-aware trigger (noise_k 4 on the attitude, 8 on z, x, y; not shipped)", LEVELS[:4], NK_X500),
+            ("flight", "flight.ssv on paper_x with the noise-aware trigger on roll, pitch, yaw only (noise_k 4; not shipped)", LEVELS[:4], NK_ATT),
+            ("x500", "x500.ssv on the x500 (dob_ff_wn 50 rad/s on z, x, y; noise_k 4 on the attitude, 8 on z, x, y)", LEVELS, {}),
+            ("x500", "x500.ssv on the x500 without the noise-aware trigger (noise_k 0, as before it)", LEVELS, NK_OFF),
+            ("x500", "x500.ssv on the x500 without dob_ff_wn and the noise-aware trigger (as before both)", LEVELS, {**FF_OFF, **NK_OFF}),
+            ("x500", "x500.ssv on the x500 with noise_k 10 on the attitude, 20 on z, x, y (for coloured noise; not shipped)", LEVELS, NK_COLOURED)):
         rs = rows(profile, levels, ctrl)
         parts += [f"## {title}", "", "Errors:", "", markdown_table(rs, err_cols), "",
                   "Event-triggered transmissions over 20 s, median [min, max]:", "",
