@@ -20,7 +20,7 @@ from operator import attrgetter
 import numpy as np
 from pythonfmu import Fmi2Slave
 
-from fmu_common.errors import STEP, FmiGuard, check_finite_inputs
+from fmu_common.errors import INITIALIZATION, STEP, FmiGuard, check_finite_inputs
 from fmu_common.state import FmuStateMixin, array_to_plain, dataclass_from_plain, dataclass_to_plain
 from fmu_common.tables import collect, parameter_vars
 from fmu_common.variables import FastRealAccess, Var, register_variables
@@ -239,20 +239,30 @@ class EventTriggeredControllerAdapter(FmiGuard, FmuStateMixin, FastRealAccess, F
 
     def output(self):
         """The control output at the current communication point (cached until an input changes).
-        Before fmi2ExitInitializationMode it is computed with the parameters set so far, so a
-        master that propagates initial values hands the plant the first command it will get (the
-        plant FMU starts its motors in steady state for it); with parameters not yet valid, with
-        the defaults (fmi2ExitInitializationMode then names the bad one)."""
+        In initialization mode it is computed with the parameters set so far, so a master that
+        propagates initial values hands the plant the first command it will get (the plant FMU
+        starts its motors in steady state for it); with parameters not yet valid, with the
+        defaults (fmi2ExitInitializationMode then names the bad one)."""
         out = self._out
-        if out is None or self._phase != STEP:  # (a parameter set does not clear the cache)
-            if self._phase != STEP:
-                try:
-                    self._core = Controller(_collect_parameters(self))
-                except ValueError:
-                    self._core = Controller(ControllerParameters())
+        if self._phase == INITIALIZATION and self._parameters_changed():
+            out = None
+        if out is None:
             eta, eta_dot, ref, ref_dot = self._sample(self._time)
             out = self._out = self._core.evaluate(self._time, eta, eta_dot, ref, ref_dot)
         return out
+
+    def _parameters_changed(self) -> bool:
+        """In initialization mode: rebuild the core if a parameter changed since the last output
+        (a parameter set does not clear the output cache; the values are compared instead)."""
+        key = tuple(getattr(self, v.attr) for v in _PARAMETERS)
+        if key == self.__dict__.get("_init_key"):
+            return False
+        self._init_key = key
+        try:
+            self._core = Controller(_collect_parameters(self))
+        except ValueError:
+            self._core = Controller(ControllerParameters())
+        return True
 
     def do_step(self, current_time, step_size):
         # the setters refuse a non-finite input already; this covers inputs restored with a state
@@ -287,6 +297,9 @@ def _output_from_plain(d):
     if d is None:
         return None
     return ControlOutput(**{k: (_array(v) if isinstance(v, dict) else float(v)) for k, v in d.items()})
+
+
+_PARAMETERS = [v for v in EventTriggeredControllerAdapter.VARIABLES if v.causality == "parameter"]
 
 
 def _collect_parameters(slave) -> ControllerParameters:

@@ -153,6 +153,7 @@ class Controller:
     def __init__(self, params: ControllerParameters) -> None:
         self.p = params
         self.n = params.n
+        self._noise_aware = any(k > 0 for k in params.noise_k)
         P = K.pack_parameters(params)
         self._Pl = P  # plain list, for the Python-side helpers
         if _JIT:
@@ -251,7 +252,9 @@ class Controller:
     def commit(self, out: ControlOutput) -> None:
         """Latch the transmission at t_k: u_a(t) = beta(t_k) until the next event (16)/(27)."""
         ob, ev = self._native(out)
-        K.commit(self._P, self._A, self._u_a, self._tx, ob, ev, float(out.t))
+        K.commit(self._u_a, self._tx, ob, ev)
+        if self._noise_aware:  # the trigger's noise estimate (noise_k), at this sample's beta
+            K.commit_noise(self._P, self._A, ob, float(out.t))
         self.initialized = True
 
     # ------------------------------------------------------------------ state update

@@ -618,13 +618,17 @@ def _advance(P, X, ob, h, W):
                 X[_GAM + j] = min(X[_GAM + j], gmax)
 
 
-def _commit(P, A, u_a, tx, ob, ev, t):
-    """Latch the transmission: u_a = held inputs of the sample, count the events; update the
-    trigger's noise estimate with the sample's beta."""
+def _commit(u_a, tx, ob, ev):
+    """Latch the transmission: u_a = held inputs of the sample, count the events."""
     for i in range(6):
         u_a[i] = ob[O_UA + i]
         if ev[i]:
             tx[i] += 1
+
+
+def _commit_noise(P, A, ob, t):
+    """At the commit of the sample at t, with noise_k > 0 on some channel: the trigger's noise
+    estimate takes the sample's beta (noise_estimate)."""
     noise_estimate(P, A, ob, t)
 
 
@@ -661,11 +665,12 @@ def noise_estimate(P, A, ob, t):
 # Entry points, called from Python (compiled at import under numba).
 _t = types()
 if _t is None:
-    evaluate, advance, commit = _evaluate, _advance, _commit
+    evaluate, advance, commit, commit_noise = _evaluate, _advance, _commit, _commit_noise
 else:
     _vec = _t.float64[::1]
     _sample = _t.UniTuple(_t.float64, N_SAMPLE)
     evaluate = entry(_t.void(_vec, _vec, _vec, _vec, _t.int64[::1], _t.boolean, _t.float64, _sample, _vec,
                              _t.boolean[::1]))(_evaluate)
     advance = entry(_t.void(_vec, _vec, _vec, _t.float64, _t.float64[:, ::1]))(_advance)
-    commit = entry(_t.void(_vec, _vec, _vec, _t.int64[::1], _vec, _t.boolean[::1], _t.float64))(_commit)
+    commit = entry(_t.void(_vec, _t.int64[::1], _vec, _t.boolean[::1]))(_commit)
+    commit_noise = entry(_t.void(_vec, _vec, _vec, _t.float64))(_commit_noise)

@@ -98,8 +98,8 @@ def test_bad_noise_settings_are_named(start, words):
 def test_x500_dob_ff_wn_keeps_the_trigger_under_table_2_at_l1():
     """README and docs/FLIGHT.md ("Measurement noise"): with L1 white noise, x500.ssv (dob_ff_wn
     50 rad/s on z, x, y) transmits under Table 2 on every channel; without the low-pass the x
-    trigger fires more than twice Table 2's count (medians over 10 seeds: 187 with it, 851 without).
-    Both with the noise-aware trigger off, which by itself also keeps x under Table 2."""
+    trigger fires more than twice Table 2's count (medians over 10 seeds: 188 with it, 854 without).
+    Both with the noise-aware trigger off."""
     with_ff = run_inprocess(scenario("x500", plant=L1, controller=NK_OFF))["n_tx"]
     assert np.all(with_ff <= TABLE2), with_ff
     off = run_inprocess(scenario("x500", plant=L1, controller={**FF_OFF, **NK_OFF}))["n_tx"]
