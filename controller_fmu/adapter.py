@@ -332,4 +332,4 @@ for _i in range(6):
 for _i in range(3):
     setattr(EventTriggeredControllerAdapter, f"Gamma_hat_{_i + 1}", property(lambda self, i=_i: self._core.Gamma_hat[i]))
 for _i in range(6):
-    setattr(EventTriggeredControllerAdapter, f"s2_eff_{_i + 1}", property(lambda self, i=_i: self._core.trigger_s2[i]))
+    setattr(EventTriggeredControllerAdapter, f"s2_eff_{_i + 1}", property(lambda self, i=_i: self._core.trigger_s2_of(i)))

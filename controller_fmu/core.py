@@ -290,8 +290,11 @@ class Controller:
     def trigger_s2(self) -> np.ndarray:
         """The trigger's absolute threshold at the next sample, N (N m for psi): s2, or with
         noise_k > 0 noise_k times the noise sd estimated in beta when that is larger."""
-        A = list(map(float, self._A))
-        return np.array([_absolute_threshold(self._Pl, A, i) for i in range(6)])
+        return np.array([self.trigger_s2_of(i) for i in range(6)])
+
+    def trigger_s2_of(self, i: int) -> float:
+        """trigger_s2 of channel i = 0..5 alone (what the FMU output s2_eff_{i+1} reads)."""
+        return float(_absolute_threshold(self._Pl, self._A, i))
 
     @property
     def d_hat(self) -> np.ndarray:
