@@ -11,8 +11,9 @@ point; with every sd at 0 they are the state.
 
 FMU state (fmi2Get/SetFMUstate, fmi2(De)SerializeFMUstate, fmu_common/state.py): the parameters
 the plant was built with, x, t, the motor thrusts s (rotors) and whether they still follow the
-command (before the first step), the u_f/b/rotor-output caches and their staleness, the noise generator and the current noise, the start time and the failure flag,
-plus every parameter and input value.
+command (before the first step), the u_f/b/rotor-output caches and their staleness, the noise
+generator and the current noise, the start time and the failure flag, plus every parameter and
+input value.
 """
 from __future__ import annotations
 

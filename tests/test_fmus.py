@@ -61,8 +61,8 @@ def test_fmus_reproduce_the_in_process_cores(paper_run):
         assert int(paper_run[f"controller.event_{i + 1}"][:-1].sum()) == ref["n_tx"][i]
 
 
-@pytest.mark.parametrize("profile, sd", [("flight", 3e-4), ("x500", 1e-3)])
-def test_measurement_noise_through_the_fmus(fmu_dir, profile, sd):
+@pytest.mark.parametrize("profile, sd, sd_rate", [("flight", 3e-4, 1e-3), ("x500", 1e-3, 5e-3)])  # L2, L3
+def test_measurement_noise_through_the_fmus(fmu_dir, profile, sd, sd_rate):
     """The plant FMU's measured outputs carry the noise (plant_fmu/sensors.py) and the master
     wires them to the controller: 2 s of a flight profile with white noise through fmpy give the
     in-process loop's v1 and transmissions, and the reported errors are the true ones (v1 less
@@ -74,8 +74,7 @@ def test_measurement_noise_through_the_fmus(fmu_dir, profile, sd):
     from orchestration.study.results import tracking_error
     from plant_fmu.sensors import noise_parameters
 
-    sc = replace(scenario(profile, plant=noise_parameters(sd, sd, 1e-3 if sd < 1e-3 else 5e-3, 1e-3 if sd < 1e-3 else 5e-3, seed=4)),
-                 t_stop=2.0)
+    sc = replace(scenario(profile, plant=noise_parameters(sd, sd, sd_rate, sd_rate, seed=4)), t_stop=2.0)
     res = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False,
                           record=[f"controller.v1_{i}" for i in range(1, 7)] + [f"controller.event_{i}" for i in range(1, 7)]
                           + [f"controller.s2_eff_{i}" for i in range(1, 7)])
