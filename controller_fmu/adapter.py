@@ -96,6 +96,7 @@ PARAMETER_DOCS = {
     "dob_tau": ("s", "actuator time constant in the disturbance observer's model (0: no lag)"),
     "noise_k": ("1", "noise-aware trigger: the absolute threshold is at least noise_k times the noise sd estimated in beta (0: off, s2 as given)", CHANNELS),
     "noise_tau": ("s", "time constant of the noise-aware trigger's running estimate of the noise sd in beta"),
+    "hold_slope": ("1", "first-order hold: between events the input extrapolates the last value with hold_slope times the secant of the last two transmitted values, in [0, 1] (0: zero-order hold)", CHANNELS),
     "u_switch": (_FORCE, "switching threshold: the trigger's relative band and eq. (15)'s inflation count |u| only up to u_switch (0: off)", CHANNELS),
     "band_share": ("1", "share of mu the trigger's relative band uses, in [0, 1]; eq. (15)'s inflation keeps 1 + mu (1: eqs. 16/27)", CHANNELS),
 }
@@ -120,7 +121,7 @@ EXTRA_PARAMETERS = [
 
 _FT = _INPUT_NAMES  # direct feedthrough: the sample at t_k determines the outputs at t_k
 OUTPUTS = (
-    [Var("tau_T", "output", "continuous", "N", "total thrust command (held between events; rotor-feasible with f_max > 0)", depends_on=_FT),
+    [Var("tau_T", "output", "continuous", "N", "total thrust command (held between events, extrapolated with hold_slope > 0; rotor-feasible with f_max > 0)", depends_on=_FT),
      Var("tau_phi", "output", "continuous", "N", "roll input u_a_1 (held; rotor-feasible with f_max > 0)", depends_on=_FT),
      Var("tau_theta", "output", "continuous", "N", "pitch input u_a_2 (held; rotor-feasible with f_max > 0)", depends_on=_FT),
      Var("tau_psi", "output", "continuous", "N.m", "yaw torque u_a_3 (held; rotor-feasible with f_max > 0)", depends_on=_FT),
@@ -128,7 +129,7 @@ OUTPUTS = (
      Var("theta_d", "output", "continuous", "rad", "pitch reference of the attitude loop (command-filtered with wn_d > 0)", depends_on=_FT),
      Var("phi_d_raw", "output", "continuous", "rad", "desired roll of the position-to-attitude conversion, before any filter", depends_on=_FT),
      Var("theta_d_raw", "output", "continuous", "rad", "desired pitch of the position-to-attitude conversion, before any filter", depends_on=_FT)]
-    + [Var(f"u_a_{i}", "output", "continuous", u, f"held channel input u_a of channel {i} ({c}), eq. (26)",
+    + [Var(f"u_a_{i}", "output", "continuous", u, f"held channel input u_a of channel {i} ({c}), eq. (26) (extrapolated between events with hold_slope > 0)",
            depends_on=_FT) for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]
     + [Var(f"beta_{i}", "output", "continuous", u, f"intermediate law beta of channel {i} ({c}), eq. (15)",
            depends_on=_FT) for i, (c, u) in enumerate(zip(CHANNELS, _FORCE), start=1)]

@@ -154,6 +154,7 @@ class Controller:
         self.p = params
         self.n = params.n
         self._noise_aware = any(k > 0 for k in params.noise_k)
+        self._hold_slope = any(k > 0 for k in params.hold_slope)
         P = K.pack_parameters(params)
         self._Pl = P  # plain list, for the Python-side helpers
         if _JIT:
@@ -250,9 +251,12 @@ class Controller:
         return (buf, ev) if _JIT else (buf.tolist(), ev.tolist())
 
     def commit(self, out: ControlOutput) -> None:
-        """Latch the transmission at t_k: u_a(t) = beta(t_k) until the next event (16)/(27)."""
+        """Latch the transmission at t_k: u_a(t) = beta(t_k) until the next event (16)/(27), or
+        with hold_slope > 0 beta(t_k) plus the first-order hold's slope times (t - t_k)."""
         ob, ev = self._native(out)
         K.commit(self._u_a, self._tx, ob, ev)
+        if self._hold_slope:  # the first-order hold's value and slope, before the noise estimate moves
+            K.commit_hold(self._P, self._A, ob, ev, float(out.t))
         if self._noise_aware:  # the trigger's noise estimate (noise_k), at this sample's beta
             K.commit_noise(self._P, self._A, ob, float(out.t))
         self.initialized = True

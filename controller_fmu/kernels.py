@@ -10,7 +10,7 @@ is available (fmu_common.accel); otherwise it runs as it is. Channels i = 0..5 a
 
 - P, the parameters (pack_parameters; offsets _R.. below, 6 entries per channel vector),
 - X, the continuous state (offsets _EPS1.., N_STATES entries),
-- A, the flight profile's constants fixed at the first sample (shaped start, N_AUX entries),
+- A, the flight profile's auxiliary state (shaped start, noise estimate, first-order hold; N_AUX entries),
 - s, the sample (eta, eta_dot, ref, ref_dot) as one tuple of N_SAMPLE floats,
 - ob, the output of a sample (offsets O_UA.., N_OUT entries), ev its six event flags.
 
@@ -42,7 +42,10 @@ A_OFF, A_DOFF, A_T0 = 0, 4, 8
 # the running median q of |beta_k - 2 beta_k-1 + beta_k-2| (6), the last two betas (6, 6), how
 # many samples it has seen (at most 2) and the time of the last commit
 A_Q, A_B1, A_B2, A_NS, A_TP = 9, 15, 21, 27, 28
-N_AUX = 29
+# --- then the first-order hold (hold_slope > 0), latched at each transmission (_commit_hold): the
+# value sent (6), the slope it extrapolates with (6), the time it was sent (6; -inf: none yet)
+A_HU, A_HM, A_HT = 29, 35, 41
+N_AUX = 47
 # median of |d2| for white noise of sd sigma: d2 ~ N(0, 6 sigma^2), so 0.6745 sqrt(6) sigma
 D2_MEDIAN = 0.6744897501960817 * math.sqrt(6.0)
 
@@ -64,9 +67,9 @@ N_SAMPLE = 20
 # --- parameters: per-channel vectors (6 entries each; k2, l2, h use the first 3), then scalars
 _VECTORS = ("R", "L1", "L2", "p1", "p2", "q1", "q2", "r1", "r2", "k1", "l1", "mu", "kappa", "s1", "s2",
             "g_i", "g_rho", "k2", "l2", "h", "u_max", "dob_wn", "dob_lead", "u_switch", "mu_band", "dob_ff_wn",
-            "noise_k")
+            "noise_k", "hold_slope")
 (_R, _L1, _L2, _P1, _P2, _Q1, _Q2, _R1, _R2, _K1, _L1A, _MU, _KAPPA, _S1, _S2,
- _GI, _GRHO, _K2, _L2A, _H, _UMAX, _DOB, _DLEAD, _USW, _MUB, _DFF, _NK) = (6 * k for k in range(len(_VECTORS)))
+ _GI, _GRHO, _K2, _L2A, _H, _UMAX, _DOB, _DLEAD, _USW, _MUB, _DFF, _NK, _HS) = (6 * k for k in range(len(_VECTORS)))
 _SC = 6 * len(_VECTORS)
 (_N, _MG, _FLOOR, _TILT, _RD, _L1D, _L2D, _WIDTH, _SCHEME, _TRIGGER, _ATTSRC, _NSUB, _NC) = range(_SC, _SC + 13)
 # flight profile: scalars, then the rotor geometry (x_j, y_j, spin_j of the four rotors)
@@ -91,7 +94,7 @@ def pack_parameters(p: ControllerParameters) -> list[float]:
            "u_max": p.u_max, "dob_wn": p.dob_wn, "dob_lead": p.dob_lead,
            "u_switch": tuple(x if x > 0 else math.inf for x in p.u_switch),
            "mu_band": tuple(m * k for m, k in zip(p.mu, p.band_share)), "dob_ff_wn": p.dob_ff_wn,
-           "noise_k": p.noise_k}
+           "noise_k": p.noise_k, "hold_slope": p.hold_slope}
     P = []
     for name in _VECTORS:
         v = [float(x) for x in vec[name]]
@@ -362,7 +365,7 @@ def laws(P, X, i, eta_i, eta_dot_i, eta_d, eta_d_dot, S, fuzzy, ob):
 
 
 @helper
-def trigger(P, A, i, u_a, always, ob, ev):
+def trigger(P, A, i, u_a, always, ob, ev, t):
     """Event of channel i (16)/(27) and the held input after it. With mu_base = "feedback" the
     relative threshold counts only the feedback share of the held input, u_a less the observer's
     feed-forward: that share is what the (1 + mu) of eq. (15) inflates, and a feed-forward that
@@ -371,15 +374,19 @@ def trigger(P, A, i, u_a, always, ob, ev):
     threshold): a large transient command no longer widens the band with it. The band's relative
     share is band_share_i mu_i (mu_band), the law's inflation stays mu_i. With noise_k_i > 0 the
     absolute share is s2_i or noise_k_i times the noise sd estimated in beta, whichever is larger
-    (absolute_threshold)."""
+    (absolute_threshold). With hold_slope_i > 0 the held input is the first-order hold's
+    extrapolation at t (_commit_hold), and the band bounds beta less that."""
     beta = ob[O_BETA + i]
-    base = u_a[i]
+    held = u_a[i]
+    if P[_HS + i] > 0.0:  # first-order hold: the last value extrapolated with its slope
+        held = A[A_HU + i] + A[A_HM + i] * (t - A[A_HT + i])
+    base = held
     if P[_MUBASE] == FEEDBACK:
-        base = u_a[i] - ob[O_FF + i]
-    fire = always or fires_on(beta, u_a[i], min(abs(base), P[_USW + i]), P[_MUB + i],
+        base = held - ob[O_FF + i]
+    fire = always or fires_on(beta, held, min(abs(base), P[_USW + i]), P[_MUB + i],
                               absolute_threshold(P, A, i))
     ev[i] = fire
-    ob[O_UA + i] = beta if fire else u_a[i]
+    ob[O_UA + i] = beta if fire else held
 
 
 @helper
@@ -400,6 +407,10 @@ def initialize(P, X, A, t, s, ob):
         A[A_B2 + i] = 0.0
     A[A_NS] = 0.0
     A[A_TP] = t
+    for i in range(6):  # no transmission yet: the first one holds without a slope
+        A[A_HU + i] = 0.0
+        A[A_HM + i] = 0.0
+        A[A_HT + i] = -math.inf
     for i in range(2, 6):
         ob[O_ETAD + i], ob[O_ETADD + i] = shaped_reference(P, A, t, s, i - 2)
     for i in range(3, 6):
@@ -439,7 +450,7 @@ def _evaluate(P, X, A, u_a, tx, initialized, t, s, ob, ev):
     # position subsystem, eqs. (18)-(27)
     for i in range(3, 6):
         laws(P, X, i, s[S_ETA + i], s[S_ETADOT + i], ob[O_ETAD + i], ob[O_ETADD + i], 0.0, False, ob)
-        trigger(P, A, i, u_a, always, ob, ev)
+        trigger(P, A, i, u_a, always, ob, ev, t)
     # position-to-attitude conversion
     src = O_UA if P[_ATTSRC] == TRANSMITTED else O_BETA
     tau_T, phi_d, theta_d = attitude_reference(P, ob[src + 3], ob[src + 4], ob[src + 5], s[S_ETA + 2])
@@ -469,7 +480,7 @@ def _evaluate(P, X, A, u_a, tx, initialized, t, s, ob, ev):
     # attitude subsystem, eqs. (4)-(17)
     for i in range(3):
         laws(P, X, i, s[S_ETA + i], s[S_ETADOT + i], ob[O_ETAD + i], ob[O_ETADD + i], ob[O_S + i], True, ob)
-        trigger(P, A, i, u_a, always, ob, ev)
+        trigger(P, A, i, u_a, always, ob, ev, t)
     actuator_commands(P, s[S_ETA + 2], ob)
 
 
@@ -626,6 +637,29 @@ def _commit(u_a, tx, ob, ev):
             tx[i] += 1
 
 
+def _commit_hold(P, A, ob, ev, t):
+    """At the commit of the sample at t, with hold_slope > 0 on some channel: each channel that
+    transmits latches its value and the slope its first-order hold extrapolates with, hold_slope
+    times the secant du/dt from the previous transmission (none at the first). While the noise
+    sets the band (noise_k sigma_hat > s2, absolute_threshold), the slope shrinks by
+    max(0, 1 - (2 s2_eff / |du|)^2): a secant between two noise extremes is no slope."""
+    for i in range(6):
+        if ev[i] and P[_HS + i] > 0.0:
+            b = ob[O_BETA + i]
+            m = 0.0
+            dt = t - A[A_HT + i]
+            if dt > 0.0 and dt < math.inf:
+                du = b - A[A_HU + i]
+                g = 1.0
+                s2 = absolute_threshold(P, A, i)
+                if s2 > P[_S2 + i]:  # the noise sets the band
+                    g = max(0.0, 1.0 - (2.0 * s2 / du) ** 2) if abs(du) > 2.0 * s2 else 0.0
+                m = g * P[_HS + i] * du / dt
+            A[A_HU + i] = b
+            A[A_HM + i] = m
+            A[A_HT + i] = t
+
+
 def _commit_noise(P, A, ob, t):
     """At the commit of the sample at t, with noise_k > 0 on some channel: the trigger's noise
     estimate takes the sample's beta (noise_estimate)."""
@@ -665,7 +699,7 @@ def noise_estimate(P, A, ob, t):
 # Entry points, called from Python (compiled at import under numba).
 _t = types()
 if _t is None:
-    evaluate, advance, commit, commit_noise = _evaluate, _advance, _commit, _commit_noise
+    evaluate, advance, commit, commit_noise, commit_hold = _evaluate, _advance, _commit, _commit_noise, _commit_hold
 else:
     _vec = _t.float64[::1]
     _sample = _t.UniTuple(_t.float64, N_SAMPLE)
@@ -674,3 +708,4 @@ else:
     advance = entry(_t.void(_vec, _vec, _vec, _t.float64, _t.float64[:, ::1]))(_advance)
     commit = entry(_t.void(_vec, _t.int64[::1], _vec, _t.boolean[::1]))(_commit)
     commit_noise = entry(_t.void(_vec, _vec, _vec, _t.float64))(_commit_noise)
+    commit_hold = entry(_t.void(_vec, _vec, _vec, _t.boolean[::1], _t.float64))(_commit_hold)

@@ -150,6 +150,13 @@ class ControllerParameters:
     # the law passes. 0: off (s2_i as given)
     noise_k: tuple[float, ...] = field(default=_rep(0.0))  # 1
     noise_tau: float = 0.1  # s
+    # first-order hold of the transmitted input (an ETC variant the paper does not use): between
+    # events the receiver extrapolates the last transmitted value u_k with hold_slope_i times the
+    # secant (u_k - u_k-1)/(t_k - t_k-1), and the trigger compares beta with that extrapolation, so
+    # |beta - u| stays within the same band. While the noise sets the band (noise_k_i
+    # sigma_hat_i > s2_i) the slope shrinks by max(0, 1 - (2 s2_eff_i / |u_k - u_k-1|)^2): a
+    # secant across two noise extremes is no slope. 0: zero-order hold (eqs. (16)/(27))
+    hold_slope: tuple[float, ...] = field(default=_rep(0.0))  # 1
     # switching threshold (Xing, Wen, Liu, Su, Cai, IEEE TAC 62(4), 2017): the trigger's relative
     # share grows with |base| only up to u_switch_i, above which the band is the fixed
     # mu_i u_switch_i + s2_i; eq. (15)'s inflation follows it, beta = -(a + mu_i sat(a, u_switch_i))
@@ -246,5 +253,7 @@ def validate(c: ControllerParameters) -> None:
     for i, x in enumerate(c.noise_k, start=1):
         _check(f"noise_k_{i}", x, math.isfinite(x) and x >= 0, "[0, inf) (0: off)")
     _check("noise_tau", c.noise_tau, math.isfinite(c.noise_tau) and c.noise_tau > 0, "(0, inf)")
+    for i, x in enumerate(c.hold_slope, start=1):
+        _check(f"hold_slope_{i}", x, 0 <= x <= 1, "[0, 1] (0: zero-order hold)")
     _check("dob_tau", c.dob_tau, math.isfinite(c.dob_tau) and c.dob_tau >= 0, "[0, inf) (0: no lag)")
     _check("t_ramp", c.t_ramp, math.isfinite(c.t_ramp) and c.t_ramp >= 0, "[0, inf) (0: off)")

@@ -108,7 +108,7 @@ def test_x500_profile_flies_the_foreign_x500(controller_fmu):
     """The x500 profile on this plant with the PX4 x500's numbers (foreign_plant.X500), 20 s at
     5 ms, event-triggered: every issue 8 target of the nominal scenario holds (no divergence,
     errors after 12 s under 0.05, saturation under 5 % after 2 s, Table 2's counts). Measured:
-    roll 0.0070, pitch 0.0049, yaw 0.0111 rad; z 0.0051, x 0.0121, y 0.0360 m; saturated 0.0 %."""
+    roll 0.0058, pitch 0.0042, yaw 0.0105 rad; z 0.0040, x 0.0110, y 0.0298 m; saturated 0.0 %."""
     m = fp.fly_fmu(controller_fmu, profiles.load("x500"), h=0.005, t_end=20.0, vehicle=fp.X500)
     assert all(m.meets().values()), m.summary()
 

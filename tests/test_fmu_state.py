@@ -28,8 +28,10 @@ CONTROLLER_PARAMS = {"mu_1": 0.4}
 NOISY_PARAMS = {**PLANT_PARAMS, **{f"sd_eta_{i}": 3e-4 for i in range(1, 7)},
                 **{f"sd_eta_dot_{i}": 1e-3 for i in range(1, 7)}, "noise_tc": 0.02, "noise_seed": 5}
 # and the noise-aware trigger on, quick enough that its estimate lifts bands before the snapshot
-# (on roll, pitch, yaw: the paper's gains pass this noise at about 100 times s2 into beta)
-NOISY_CONTROLLER = {**CONTROLLER_PARAMS, **{f"noise_k_{i}": 2.0 for i in range(1, 4)}, "noise_tau": 0.01}
+# (on roll, pitch, yaw: the paper's gains pass this noise at about 100 times s2 into beta), and
+# the first-order hold on every channel (its latched values and slopes are FMU state too)
+NOISY_CONTROLLER = {**CONTROLLER_PARAMS, **{f"noise_k_{i}": 2.0 for i in range(1, 4)}, "noise_tau": 0.01,
+                    **{f"hold_slope_{i}": 1.0 for i in range(1, 7)}}
 
 
 class Loop:

@@ -6,8 +6,8 @@ one sequence per signal and seed, white (a new draw every 5 ms sample) or first-
 Gauss-Markov (correlation time tc). The two cores run in-process (orchestration/study/inprocess.py,
 the master's Gauss-Seidel order, no FMI layer), the physical scenario of each profile at 5 ms,
 both trigger modes, 10 seeds per setting; x500.ssv as shipped, without its noise-aware trigger
-(noise_k), without that and its dob_ff_wn (the low-pass on the observer's innovation), and with
-larger noise_k; flight.ssv as shipped, with the x500's dob_ff_wn and with noise_k. Errors are true (plant state against eta_d), not what
+(noise_k), without that and its dob_ff_wn (the low-pass on the observer's innovation), with
+the zero-order hold instead of its first-order hold (hold_slope), and with larger noise_k; flight.ssv as shipped, with the x500's dob_ff_wn and with noise_k. Errors are true (plant state against eta_d), not what
 the controller measured. Run from the repository root (about 6 min on one core):
 
     python docs/evidence/noise/noise_study.py
@@ -53,6 +53,7 @@ NK_OFF = {f"noise_k_{i}": 0.0 for i in range(1, 7)}  # the noise-aware trigger o
 NK_X500 = {**{f"noise_k_{i}": 4.0 for i in (1, 2, 3)}, **{f"noise_k_{i}": 8.0 for i in (4, 5, 6)}}  # x500.ssv's
 NK_ATT = {f"noise_k_{i}": 4.0 for i in (1, 2, 3)}  # on roll, pitch, yaw only
 NK_COLOURED = {**{f"noise_k_{i}": 10.0 for i in (1, 2, 3)}, **{f"noise_k_{i}": 20.0 for i in (4, 5, 6)}}
+ZOH = {f"hold_slope_{i}": 0.0 for i in range(1, 7)}  # the zero-order hold (x500.ssv has the first-order one)
 
 
 def one(profile, trigger, level, seed, controller):
@@ -98,9 +99,10 @@ def main():
             ("flight", "flight.ssv on paper_x with the x500's dob_ff_wn (50 rad/s on z, x, y; not shipped)", LEVELS[:4], FF_ZXY),
             ("flight", "flight.ssv on paper_x with the x500's noise-aware trigger (noise_k 4 on the attitude, 8 on z, x, y; not shipped)", LEVELS[:4], NK_X500),
             ("flight", "flight.ssv on paper_x with the noise-aware trigger on roll, pitch, yaw only (noise_k 4; not shipped)", LEVELS[:4], NK_ATT),
-            ("x500", "x500.ssv on the x500 (dob_ff_wn 50 rad/s on z, x, y; noise_k 4 on the attitude, 8 on z, x, y)", LEVELS, {}),
-            ("x500", "x500.ssv on the x500 without the noise-aware trigger (noise_k 0, as before it)", LEVELS, NK_OFF),
-            ("x500", "x500.ssv on the x500 without dob_ff_wn and the noise-aware trigger (as before both)", LEVELS, {**FF_OFF, **NK_OFF}),
+            ("x500", "x500.ssv on the x500 (dob_ff_wn 50 rad/s on z, x, y; noise_k 4 on the attitude, 8 on z, x, y; hold_slope 1)", LEVELS, {}),
+            ("x500", "x500.ssv on the x500 with the zero-order hold (hold_slope 0, as before it)", LEVELS, ZOH),
+            ("x500", "x500.ssv on the x500 without the noise-aware trigger (noise_k 0; hold_slope 1)", LEVELS, NK_OFF),
+            ("x500", "x500.ssv on the x500 without dob_ff_wn and the noise-aware trigger (hold_slope 1)", LEVELS, {**FF_OFF, **NK_OFF}),
             ("x500", "x500.ssv on the x500 with noise_k 10 on the attitude, 20 on z, x, y (for coloured noise; not shipped)", LEVELS, NK_COLOURED)):
         rs = rows(profile, levels, ctrl)
         parts += [f"## {title}", "", "Errors:", "", markdown_table(rs, err_cols), "",
