@@ -127,7 +127,10 @@ def test_sigint_at_a_random_time_during_simulate(fmu_dir, tmp_path):
     """10 tries: SIGINT at a random instant of the event-triggered run. Each exits 130 within a
     second, keeps the rows recorded in result_partial.csv, leaves nothing under a final name
     and no temporary file, and never starts the time-triggered run."""
-    t_stop, h = 2.0, 0.001  # 2000 steps, about 0.6 s of run on this machine; the delay stays below
+    # 20000 steps, 2 s of run or more, well past the largest delay (0.4 s): with 2000 steps a fresh
+    # 2-core machine once finished the event-triggered run 0.2 s after its first progress line
+    t_stop, h = 20.0, 0.001
+    n_rows = int(round(t_stop / h)) + 1
     rng = random.Random()
     for attempt in range(10):
         out = tmp_path / f"try{attempt}"
@@ -151,13 +154,13 @@ def test_sigint_at_a_random_time_during_simulate(fmu_dir, tmp_path):
         assert p.returncode == 130, what
         assert waited < 1.0, what
         assert "Traceback" not in err + stdout and "time-triggered" not in err, what
-        assert re.search(r"error: event-triggered run interrupted after t = [0-9.]+ s \((\d+) of 2001 rows "
+        assert re.search(rf"error: event-triggered run interrupted after t = [0-9.]+ s \((\d+) of {n_rows} rows "
                          r"recorded\); the rows recorded are in \S+/result_partial\.csv", err), what
         files = sorted(f.name for f in out.iterdir())
         assert files == ["result_partial.csv"], (files, what)  # no result.csv, no temporary file
         res = read_csv(out / "result_partial.csv")
-        n = int(re.search(r"\((\d+) of 2001", err).group(1))
-        assert 1 <= len(res) == n < 2001, what
+        n = int(re.search(rf"\((\d+) of {n_rows}", err).group(1))
+        assert 1 <= len(res) == n < n_rows, what
         assert list(res["time"]) == pytest.approx([k * h for k in range(n)], abs=1e-12)
 
 
