@@ -24,12 +24,12 @@ PARAMETERS = {v.name: v for v in EventTriggeredControllerAdapter.VARIABLES if v.
 
 
 def test_profile_names_and_unknown_name():
-    assert profiles.names() == ("flight", "paper", "x500")
-    with pytest.raises(ValueError, match=r"'fast' is not one of flight, paper, x500"):
+    assert profiles.names() == ("flight", "paper", "x500", "x500_exact")
+    with pytest.raises(ValueError, match=r"'fast' is not one of flight, paper, x500, x500_exact"):
         profiles.load("fast")
 
 
-@pytest.mark.parametrize("name", ["paper", "flight", "x500"])
+@pytest.mark.parametrize("name", ["paper", "flight", "x500", "x500_exact"])
 def test_every_profile_value_is_a_controller_parameter(name):
     """Every name in the .ssv is a parameter of the controller FMU, of its type; each has a source."""
     values = profiles.load(name)
@@ -104,12 +104,14 @@ def test_flight_profile_meets_position_and_saturation_targets(flight_run):
 
 
 @pytest.mark.fmu
-def test_x500_profile_flies_the_foreign_x500(controller_fmu):
-    """The x500 profile on this plant with the PX4 x500's numbers (foreign_plant.X500), 20 s at
+@pytest.mark.parametrize("name", ["x500", "x500_exact"])
+def test_x500_profile_flies_the_foreign_x500(controller_fmu, name):
+    """The x500 profiles on this plant with the PX4 x500's numbers (foreign_plant.X500), 20 s at
     5 ms, event-triggered: every issue 8 target of the nominal scenario holds (no divergence,
     errors after 12 s under 0.05, saturation under 5 % after 2 s, Table 2's counts). Measured:
-    roll 0.0058, pitch 0.0042, yaw 0.0105 rad; z 0.0040, x 0.0110, y 0.0298 m; saturated 0.0 %."""
-    m = fp.fly_fmu(controller_fmu, profiles.load("x500"), h=0.005, t_end=20.0, vehicle=fp.X500)
+    x500 roll 0.0058, pitch 0.0042, yaw 0.0105 rad; z 0.0040, x 0.0110, y 0.0298 m; x500_exact
+    0.0040, 0.0033, 0.0091 rad; 0.0033, 0.0098, 0.0276 m; saturated 0.0 % with both."""
+    m = fp.fly_fmu(controller_fmu, profiles.load(name), h=0.005, t_end=20.0, vehicle=fp.X500)
     assert all(m.meets().values()), m.summary()
 
 

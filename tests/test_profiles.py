@@ -89,7 +89,7 @@ values = [1.0, 0.5]
     assert x500.plant["Iz"] == vehicles.load("x500")["Iz"] and x500.plant["rho_r_1"] == 0.5
     assert x500.plant["b_amp_3"] == P.physical_faults("x500")["b_amp_3"]
     assert x500.controller == controller_profiles.load("x500")
-    with pytest.raises(SpecError, match=r"profile = 'bogus' is not one of \('paper', 'flight', 'x500'\)"):
+    with pytest.raises(SpecError, match=r"profile = 'bogus' is not one of \('paper', 'flight', 'x500', 'x500_exact'\)"):
         parse_spec(text.format(profile="bogus"))
 
 

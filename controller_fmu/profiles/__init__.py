@@ -6,6 +6,9 @@
   only the values that differ from the defaults, each with its reason (docs/evidence/flight/);
 - x500.ssv: the x500 profile for plant_fmu/vehicles/x500.ssv (docs/FLIGHT.md, "The x500"):
   flight.ssv's mechanisms, the x500's model values and the gains that differ for it.
+- x500_exact.ssv: x500.ssv with lower trigger thresholds, for exact measurements: every channel's
+  event-triggered error within 20 % of the time-triggered run's, less tolerance of measurement
+  noise (docs/FLIGHT.md, "The x500").
 
 load(name) gives the FMU start values of a profile: {variable name: value}. Infinite limits are
 written as the modelDescription writes them, +-1e300 (the FMU reads those as inf).

@@ -1,5 +1,5 @@
 """Write paper.ssv (every controller FMU parameter at its default), flight.ssv (FLIGHT below,
-with the reason of each value) and x500.ssv (_x500 below). Run:
+with the reason of each value), x500.ssv (_x500 below) and x500_exact.ssv (X500_EXACT). Run:
 python -m controller_fmu.profiles.make_profiles"""
 from __future__ import annotations
 
@@ -83,6 +83,17 @@ X500_GAINS: dict = {
 }
 
 
+# x500_exact: x500.ssv with the trigger thresholds its first-order hold frees, for exact (or nearly
+# exact) measurements. Without noise every channel's event-triggered error is within 20 % of the
+# time-triggered run's at 1, 5 and 10 ms; with measurement noise it tolerates less than x500.ssv
+# (DESIGN_x500.md #12; docs/FLIGHT.md, "The x500")
+X500_EXACT: dict = {
+    **_vec("s2", [0.02625, 0.0125, 0.000625, 0.1, 0.06, 0.11], f"absolute trigger thresholds: half of x500.ssv's (roll 0.35 of it): without noise (10 runs at 1, 5 and 10 ms, 1e-9, in-process) every channel's event-triggered error is within 1.17 of the time-triggered run's (x500.ssv: up to 1.67, roll at 1 ms), with at most 595, 574, 141, 100, 96, 124 transmissions; y's too, because each y transmission steps phi_d (with x500.ssv's y threshold roll stayed at 1.33) (#12); {LOG_X500}"),
+    **_vec("band_share", [1, 1, 0.25, 1, 1, 1], f"yaw: the relative band uses a quarter of mu_3 = 0.5 (the law's inflation keeps 0.5): yaw's error ratio 1.27 -> 1.10 at every step, with 134-141 transmissions (Table 2: 367) (#12); {LOG_X500}"),
+    **_vec("noise_k", [5, 3, 4, 8, 12, 10], f"noise-aware trigger for these thresholds: with 1e-4 to 1e-3 rad / m and 5e-4 to 5e-3 rad/s / m/s of white measurement noise (L1 to L3, 10 seeds at 5 ms) every channel's largest count is under Table 2, where x500.ssv's 4, 4, 4, 8, 8, 8 let roll (L2), x (L1) and y (L2) go over; pitch 3, not 4: 4 lifted its band without noise at 5 ms; without noise the runs at 1 and 5 ms are the ones with noise_k off, bit for bit (#12, docs/evidence/noise/); {LOG_X500}"),
+}
+
+
 def write_paper(path: Path = HERE / "paper.ssv") -> None:
     values, sources = {}, {}
     for v in parameter_vars(ControllerParameters(), PARAMETER_DOCS):
@@ -105,7 +116,15 @@ def write_x500(path: Path = HERE / "x500.ssv") -> None:
               description="the x500 profile for the PX4 x500 (plant_fmu/vehicles/x500.ssv, issue 8); values not listed keep the paper profile's")
 
 
+def write_x500_exact(path: Path = HERE / "x500_exact.ssv") -> None:
+    x500 = {**_x500(), **X500_EXACT}
+    ssv.write(path, {k: v for k, (v, _) in x500.items()}, name="x500_exact",
+              sources={k: why for k, (_, why) in x500.items()},
+              description="the x500_exact profile: x500.ssv with lower trigger thresholds, for exact measurements (issue 8); values not listed keep the paper profile's")
+
+
 if __name__ == "__main__":
     write_paper()
     write_flight()
     write_x500()
+    write_x500_exact()

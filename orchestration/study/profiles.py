@@ -1,4 +1,4 @@
-"""The two profiles `quadfmu simulate --profile` runs: the paper's reproduction, and the flight.
+"""The profiles `quadfmu simulate --profile` runs: the paper's reproduction, the flight profile and the x500's.
 
 - **paper**: the reproduction as it stands (docs/DEPARTURES.md): the channel plant of eqs. (2)-(3)
   with the Sect. 5 faults and disturbances, the controller's paper profile, h = 1 ms.
@@ -8,6 +8,8 @@
   the paper's h = 5 ms.
 - **x500**: the PX4 x500 (plant_fmu/vehicles/x500.ssv), its physical scenario (authority()
   below), and the controller's x500 profile (controller_fmu/profiles/x500.ssv), at h = 5 ms.
+- **x500_exact**: the same vehicle and scenario with controller_fmu/profiles/x500_exact.ssv
+  (x500.ssv with lower trigger thresholds, for exact measurements).
 
 The physical scenario keeps Sect. 5's reference, initial state and fault timing and scales the
 magnitudes to what the vehicle can do (the derivation is in docs/FLIGHT.md, "The physical
@@ -27,7 +29,7 @@ from plant_fmu.parameters import PlantParameters
 
 from .scenario import STEP, STOP_TIME, Scenario
 
-PROFILES = ("paper", "flight", "x500")
+PROFILES = ("paper", "flight", "x500", "x500_exact")
 
 # Authority of each channel of paper_x with its rotors at 0.8 effectiveness, around hover
 # (thrust m g, so each rotor at 4.9 N of 6.84 N: 1.94 N of headroom): roll and pitch
@@ -113,7 +115,9 @@ PAPER = Profile("paper", "the paper's profile on the paper's plant (eqs. 2-3, Se
 FLIGHT = Profile("flight", "the flight profile on the physical vehicle (paper_x: rigid body, 4 rotors)",
                  0.005, "paper_x", "flight")
 X500 = Profile("x500", "the x500 profile on the PX4 x500 (rigid body, 4 rotors)", 0.005, "x500", "x500")
-_BY_NAME = {p.name: p for p in (PAPER, FLIGHT, X500)}
+X500_EXACT = Profile("x500_exact", "the x500_exact profile (lower trigger thresholds, for exact measurements) on the PX4 x500",
+                     0.005, "x500", "x500_exact")
+_BY_NAME = {p.name: p for p in (PAPER, FLIGHT, X500, X500_EXACT)}
 
 
 def profile(name: str) -> Profile:

@@ -7,7 +7,8 @@ Gauss-Markov (correlation time tc). The two cores run in-process (orchestration/
 the master's Gauss-Seidel order, no FMI layer), the physical scenario of each profile at 5 ms,
 both trigger modes, 10 seeds per setting; x500.ssv as shipped, without its noise-aware trigger
 (noise_k), without that and its dob_ff_wn (the low-pass on the observer's innovation), with
-the zero-order hold instead of its first-order hold (hold_slope), and with larger noise_k; flight.ssv as shipped, with the x500's dob_ff_wn and with noise_k. Errors are true (plant state against eta_d), not what
+the zero-order hold instead of its first-order hold (hold_slope), and with larger noise_k; x500_exact.ssv (x500.ssv with
+lower trigger thresholds) as shipped and with some of the same variants; flight.ssv as shipped, with the x500's dob_ff_wn and with noise_k. Errors are true (plant state against eta_d), not what
 the controller measured. Run from the repository root (about 6 min on one core):
 
     python docs/evidence/noise/noise_study.py
@@ -54,6 +55,7 @@ NK_X500 = {**{f"noise_k_{i}": 4.0 for i in (1, 2, 3)}, **{f"noise_k_{i}": 8.0 fo
 NK_ATT = {f"noise_k_{i}": 4.0 for i in (1, 2, 3)}  # on roll, pitch, yaw only
 NK_COLOURED = {**{f"noise_k_{i}": 10.0 for i in (1, 2, 3)}, **{f"noise_k_{i}": 20.0 for i in (4, 5, 6)}}
 ZOH = {f"hold_slope_{i}": 0.0 for i in range(1, 7)}  # the zero-order hold (x500.ssv has the first-order one)
+NK_EXACT_COLOURED = {f"noise_k_{i}": 2.5 * k for i, k in enumerate((5, 3, 4, 8, 12, 10), start=1)}  # x500_exact.ssv's x 2.5
 
 
 def one(profile, trigger, level, seed, controller):
@@ -103,7 +105,11 @@ def main():
             ("x500", "x500.ssv on the x500 with the zero-order hold (hold_slope 0, as before it)", LEVELS, ZOH),
             ("x500", "x500.ssv on the x500 without the noise-aware trigger (noise_k 0; hold_slope 1)", LEVELS, NK_OFF),
             ("x500", "x500.ssv on the x500 without dob_ff_wn and the noise-aware trigger (hold_slope 1)", LEVELS, {**FF_OFF, **NK_OFF}),
-            ("x500", "x500.ssv on the x500 with noise_k 10 on the attitude, 20 on z, x, y (for coloured noise; not shipped)", LEVELS, NK_COLOURED)):
+            ("x500", "x500.ssv on the x500 with noise_k 10 on the attitude, 20 on z, x, y (for coloured noise; not shipped)", LEVELS, NK_COLOURED),
+            ("x500_exact", "x500_exact.ssv on the x500 (x500.ssv with s2 halved, roll's x 0.35, band_share_3 0.25, noise_k 5, 3, 4, 8, 12, 10)", LEVELS, {}),
+            ("x500_exact", "x500_exact.ssv on the x500 with the zero-order hold (hold_slope 0)", LEVELS[:1] + LEVELS[3:4], ZOH),
+            ("x500_exact", "x500_exact.ssv on the x500 without the noise-aware trigger (noise_k 0)", LEVELS[1:4], NK_OFF),
+            ("x500_exact", "x500_exact.ssv on the x500 with noise_k x 2.5 (for coloured noise; not shipped)", LEVELS[3:], NK_EXACT_COLOURED)):
         rs = rows(profile, levels, ctrl)
         parts += [f"## {title}", "", "Errors:", "", markdown_table(rs, err_cols), "",
                   "Event-triggered transmissions over 20 s, median [min, max]:", "",
