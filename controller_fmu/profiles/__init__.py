@@ -8,7 +8,7 @@
   flight.ssv's mechanisms, the x500's model values and the gains that differ for it.
 - x500_exact.ssv: x500.ssv with lower trigger thresholds, for exact measurements: every channel's
   event-triggered error within 20 % of the time-triggered run's, less tolerance of measurement
-  noise (docs/FLIGHT.md, "The x500").
+  noise (docs/FLIGHT.md, "x500_exact").
 
 load(name) gives the FMU start values of a profile: {variable name: value}. Infinite limits are
 written as the modelDescription writes them, +-1e300 (the FMU reads those as inf).

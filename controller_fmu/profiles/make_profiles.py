@@ -86,7 +86,7 @@ X500_GAINS: dict = {
 # x500_exact: x500.ssv with the trigger thresholds its first-order hold frees, for exact (or nearly
 # exact) measurements. Without noise every channel's event-triggered error is within 20 % of the
 # time-triggered run's at 1, 5 and 10 ms; with measurement noise it tolerates less than x500.ssv
-# (DESIGN_x500.md #12; docs/FLIGHT.md, "The x500")
+# (DESIGN_x500.md #12; docs/FLIGHT.md, "x500_exact")
 X500_EXACT: dict = {
     **_vec("s2", [0.02625, 0.0125, 0.000625, 0.1, 0.06, 0.11], f"absolute trigger thresholds: half of x500.ssv's (roll 0.35 of it): without noise (10 runs at 1, 5 and 10 ms, 1e-9, in-process) every channel's event-triggered error is within 1.17 of the time-triggered run's (x500.ssv: up to 1.67, roll at 1 ms), with at most 595, 574, 141, 100, 96, 124 transmissions; y's too, because each y transmission steps phi_d (with x500.ssv's y threshold roll stayed at 1.33) (#12); {LOG_X500}"),
     **_vec("band_share", [1, 1, 0.25, 1, 1, 1], f"yaw: the relative band uses a quarter of mu_3 = 0.5 (the law's inflation keeps 0.5): yaw's error ratio 1.27 -> 1.10 at every step, with 134-141 transmissions (Table 2: 367) (#12); {LOG_X500}"),
