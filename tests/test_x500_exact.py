@@ -8,9 +8,10 @@ import numpy as np
 from controller_fmu import profiles
 from orchestration.study import profiles as P
 from orchestration.study.inprocess import run_inprocess
+from orchestration.study.results import PAPER_TABLE2
 from plant_fmu.sensors import noise_parameters
 
-TABLE2 = np.array((712, 1636, 367, 271, 246, 260))  # the paper's event-triggered transmissions
+TABLE2 = np.array(PAPER_TABLE2)  # the paper's event-triggered transmissions
 NK_OFF = {f"noise_k_{i}": 0.0 for i in range(1, 7)}
 CHANGED = {f"{n}_{i}" for n in ("s2", "band_share", "noise_k") for i in range(1, 7)}
 

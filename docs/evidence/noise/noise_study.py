@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from controller_fmu import profiles as controller_profiles
 from orchestration.study.inprocess import run_inprocess
 from orchestration.study.profiles import scenario
 from orchestration.study.results import markdown_table
@@ -55,7 +56,7 @@ NK_X500 = {**{f"noise_k_{i}": 4.0 for i in (1, 2, 3)}, **{f"noise_k_{i}": 8.0 fo
 NK_ATT = {f"noise_k_{i}": 4.0 for i in (1, 2, 3)}  # on roll, pitch, yaw only
 NK_COLOURED = {**{f"noise_k_{i}": 10.0 for i in (1, 2, 3)}, **{f"noise_k_{i}": 20.0 for i in (4, 5, 6)}}
 ZOH = {f"hold_slope_{i}": 0.0 for i in range(1, 7)}  # the zero-order hold (x500.ssv has the first-order one)
-NK_EXACT_COLOURED = {f"noise_k_{i}": 2.5 * k for i, k in enumerate((5, 3, 4, 8, 12, 10), start=1)}  # x500_exact.ssv's x 2.5
+NK_EXACT_COLOURED = {k: 2.5 * v for k, v in controller_profiles.load("x500_exact").items() if k.startswith("noise_k_")}
 
 
 def one(profile, trigger, level, seed, controller):
