@@ -9,6 +9,10 @@ profile's values. Run from the repository root (about 10 min on 2 cores):
     python docs/evidence/spread/flight_attribution/attribution.py
 
 It writes <setting>/<profile>/spread.{json,md} and summary.md next to this file.
+
+The committed outputs are of flight profile 43 (flight.ssv at git c773f56, before DESIGN.md's
+#44 lowered its thresholds and added the hold on z, x, y and u_switch 0.2). flight.ssv and
+flight_eps1e-3_<h>/ now hold #44, so a rerun measures #44 against its own time-triggered runs.
 """
 import json
 import subprocess
