@@ -266,7 +266,7 @@ def cmd_campaign(args) -> int:
     from .campaign.runner import SigintGuard, run_campaign
     from .campaign.spec import load_spec
 
-    spec = load_spec(args.spec)
+    spec = load_spec(args.spec, profile=args.profile)
     out = Path(folder(args.output or str(Path("campaigns_out") / spec.name), option="--output/-o"))
     try:
         rows = run_campaign(spec, out, fmu_dir=args.fmu_dir, scheduler=args.scheduler, n_workers=args.workers,
@@ -430,6 +430,10 @@ def make_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("campaign", help="a fault campaign (TOML spec) through the FMUs on dask.distributed")
     c.add_argument("spec", help="campaign spec, e.g. campaigns/rho_severity.toml")
     c.add_argument("--output", "-o", type=folder, help="results folder (default: campaigns_out/NAME)")
+    c.add_argument("--profile", choices=PROFILES,
+                   help="run the spec's cases from this profile instead of its [campaign] profile; the "
+                        "campaign is then named PROFILE_REST (e.g. x500_rotor_loss.toml --profile x500_exact: "
+                        "x500_exact_rotor_loss)")
     c.add_argument("--scheduler", help="existing dask scheduler, e.g. tcp://HOST:8786 (default: a local cluster)")
     c.add_argument("--workers", type=positive_int, help="local worker processes (default: one per core)")
     c.add_argument("--max-cases", type=positive_int, help="run at most this many new cases (resume later)")

@@ -112,6 +112,22 @@ def test_bad_spec_is_refused_with_the_field(edit, message):
         parse_spec(text, source="x.toml")
 
 
+def test_profile_override_is_the_spec_with_that_profile():
+    """`quadfmu campaign SPEC --profile P` (and feasibility): the spec with [campaign] profile = P,
+    named P_REST; docs/evidence/campaigns/x500_exact_*/ came from copies of campaigns/x500_*.toml
+    edited that way, which this replaces."""
+    text = (Path(__file__).resolve().parents[1] / "campaigns" / "x500_rotor_loss.toml").read_text()
+    by_hand = parse_spec(text.replace('profile = "x500"', 'profile = "x500_exact"')
+                         .replace('name = "x500_rotor_loss"', 'name = "x500_exact_rotor_loss"'))
+    over = parse_spec(text, profile="x500_exact")
+    assert over == by_hand and over.name == "x500_exact_rotor_loss" and over.profile == "x500_exact"
+    assert over.base_controller != parse_spec(text).base_controller
+    assert parse_spec(text, profile="x500") == parse_spec(text)
+    assert parse_spec(SPEC.format(t_stop=0.3, rho="[1.0]"), profile="flight").name == "flight_small"
+    with pytest.raises(SpecError, match=r"--profile 'nope' is not one of \('paper', 'flight'"):
+        parse_spec(text, profile="nope")
+
+
 def test_metrics_are_the_keys_of_channel_metrics():
     from orchestration.study.results import channel_metrics
 

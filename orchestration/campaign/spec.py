@@ -189,9 +189,12 @@ class _Checker:
             raise self.error(f"{where} has unknown key(s) {', '.join(hints)}; valid keys: {sorted(known)}")
 
 
-def parse_spec(text: str, *, source: str = "") -> CampaignSpec:
+def parse_spec(text: str, *, source: str = "", profile: str | None = None) -> CampaignSpec:
     """Parse and check a campaign spec; SpecError (a ValueError) names the file, the field, its
-    value and what is valid."""
+    value and what is valid. `profile` (the CLI's --profile) runs the same cases from another
+    profile's start values: it replaces [campaign] profile, and the name's leading
+    "<spec profile>_" becomes "<profile>_" (else "<profile>_" is prepended), so
+    x500_rotor_loss.toml with profile x500_exact is the campaign x500_exact_rotor_loss."""
     ck = _Checker(source)
     try:
         data = tomllib.loads(text)
@@ -228,6 +231,11 @@ def parse_spec(text: str, *, source: str = "") -> CampaignSpec:
     prof = camp.get("profile", "paper")
     if prof not in PROFILES:
         raise ck.error(f"[campaign] profile = {prof!r} is not one of {PROFILES}")
+    if profile is not None and profile != prof:
+        if profile not in PROFILES:
+            raise SpecError(f"--profile {profile!r} is not one of {PROFILES}")
+        name = f"{profile}_{name[len(prof) + 1:] if name.startswith(prof + '_') else name}"
+        prof = profile
     metrics = camp.get("metrics", list(CampaignSpec.metrics))
     if not isinstance(metrics, list) or not metrics or any(m not in METRICS for m in metrics):
         raise ck.error(f"[campaign] metrics = {metrics!r}: each must be one of {METRICS}")
@@ -290,14 +298,14 @@ def parse_spec(text: str, *, source: str = "") -> CampaignSpec:
                         base_plant=sc.plant, base_controller=sc.controller, source=source, profile=prof)
 
 
-def load_spec(path: str | Path) -> CampaignSpec:
+def load_spec(path: str | Path, profile: str | None = None) -> CampaignSpec:
     path = Path(path)
     try:
         text = path.read_text()
     except (FileNotFoundError, IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
         raise SpecError(f"campaign spec {path}: cannot be read ({type(e).__name__}: "
                         f"{getattr(e, 'strerror', None) or e})") from None
-    return parse_spec(text, source=str(path))
+    return parse_spec(text, source=str(path), profile=profile)
 
 
 # ----------------------------------------------------------------------------- against the FMUs

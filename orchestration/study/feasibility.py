@@ -381,7 +381,7 @@ def cmd_feasibility(args) -> int:
     """Print, per case of a campaign spec, whether exact tracking fits the rotors, and why not."""
     from ..campaign.spec import load_spec
 
-    spec = load_spec(args.spec)
+    spec = load_spec(args.spec, profile=args.profile)
     rows = campaign_rows(spec, lp_h=args.least_error)
     if args.json:
         print(json.dumps(rows, indent=1, default=float))
@@ -407,6 +407,7 @@ def cmd_feasibility(args) -> int:
 def register(subparsers) -> None:
     """Add the `feasibility` subcommand (cli.py wires it)."""
     from ..cli import _ranged
+    from .profiles import PROFILES
 
     p = subparsers.add_parser(
         "feasibility", help="per case of a campaign spec: can the rotors produce the wrench exact tracking needs?",
@@ -416,6 +417,7 @@ def register(subparsers) -> None:
                     "condition, not a sufficient one. No FMU runs.")
     p.add_argument("spec", help="campaign spec, e.g. campaigns/flight_rotor_loss.toml")
     p.add_argument("--json", action="store_true", help="one JSON record per case instead of text")
+    p.add_argument("--profile", choices=PROFILES, help="the spec's cases from this profile (as quadfmu campaign --profile)")
     step = _ranged(float, "a number", lambda v: 0 < v <= 1, "(0, 1] s")
     p.add_argument("--least-error", type=step, nargs="?", const=0.05, default=None, metavar="H",
                    help="also the least error any controller could reach with foresight, after t_settle: a "
