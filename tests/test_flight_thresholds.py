@@ -7,15 +7,11 @@ from __future__ import annotations
 import numpy as np
 
 from orchestration.study import profiles as P
-from orchestration.study.inprocess import run_inprocess
+from orchestration.study.inprocess import error_after, run_inprocess
 from orchestration.study.results import PAPER_TABLE2
 
 TABLE2 = np.array(PAPER_TABLE2)  # the paper's event-triggered transmissions
 ZERO_ORDER_HOLD = {f"hold_slope_{i}": 0.0 for i in (4, 5, 6)}
-
-
-def _after(run, t0=12.0):
-    return np.abs(run["error"][run["time"] >= t0]).max(0)
 
 
 def test_flight_event_within_20_percent_of_time_triggered_at_5_ms():
@@ -24,7 +20,7 @@ def test_flight_event_within_20_percent_of_time_triggered_at_5_ms():
     1.07, 0.96, 1.08 with 457, 1048, 176, 172, 195, 236 transmissions (profile 43: yaw 1.37)."""
     event = run_inprocess(P.scenario("flight"))
     time = run_inprocess(P.scenario("flight", controller={"trigger": "time"}))
-    ratio = _after(event) / _after(time)
+    ratio = error_after(event) / error_after(time)
     assert np.all(ratio <= 1.2), ratio
     assert np.all(event["n_tx"] <= TABLE2), event["n_tx"]
 
@@ -45,5 +41,5 @@ def test_flight_u_switch_keeps_mu_half_at_10_ms():
     mu = {f"mu_{i}": 0.5 for i in range(1, 7)}
     capped = run_inprocess(P.scenario("flight", h=0.01, controller=mu))
     wider = run_inprocess(P.scenario("flight", h=0.01, controller={**mu, **{f"u_switch_{i}": 0.3 for i in (4, 5, 6)}}))
-    assert _after(capped).max() < 0.05, _after(capped)
-    assert _after(wider)[3] > 0.05, _after(wider)
+    assert error_after(capped).max() < 0.05, error_after(capped)
+    assert error_after(wider)[3] > 0.05, error_after(wider)

@@ -15,7 +15,7 @@ from controller_fmu.parameters import ControllerParameters
 from controller_fmu.reference import paper_reference
 from fmu_common.accel import python_function
 from fmu_common.tables import replace_flat
-from orchestration.study.inprocess import run_inprocess
+from orchestration.study.inprocess import error_after, run_inprocess
 from orchestration.study.profiles import scenario
 from plant_fmu.dynamics import Plant
 from plant_fmu.parameters import PlantParameters
@@ -132,8 +132,7 @@ def test_first_order_hold_on_the_x500_sends_less_and_errs_less():
     spreads in docs/FLIGHT.md give the medians)."""
     a = run_inprocess(scenario("x500"))
     b = run_inprocess(scenario("x500", controller=ZOH))
-    late = a["time"] >= 12.0
-    ea, eb = np.abs(a["error"][late]).max(0), np.abs(b["error"][late]).max(0)
+    ea, eb = error_after(a), error_after(b)
     assert np.all(ea <= eb), (ea, eb)
     assert a["n_tx"].sum() < 0.8 * b["n_tx"].sum(), (a["n_tx"], b["n_tx"])
 

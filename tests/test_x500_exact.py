@@ -7,7 +7,7 @@ import numpy as np
 
 from controller_fmu import profiles
 from orchestration.study import profiles as P
-from orchestration.study.inprocess import run_inprocess
+from orchestration.study.inprocess import error_after, run_inprocess
 from orchestration.study.results import PAPER_TABLE2
 from plant_fmu.sensors import noise_parameters
 
@@ -34,8 +34,7 @@ def test_x500_exact_errs_less_than_x500_within_table_2():
     0.0105 rad, z 0.0029 against 0.0030 m, x 0.0094 against 0.0112 m; 1536 against 1203
     transmissions (the 10-run spreads through the FMUs are in docs/FLIGHT.md)."""
     runs = {n: run_inprocess(P.scenario(n)) for n in ("x500", "x500_exact")}
-    late = runs["x500"]["time"] >= 12.0
-    ratio = np.abs(runs["x500_exact"]["error"][late]).max(0) / np.abs(runs["x500"]["error"][late]).max(0)
+    ratio = error_after(runs["x500_exact"]) / error_after(runs["x500"])
     assert np.all(ratio < 1.05) and np.all(ratio[[0, 2, 4]] < 0.9), ratio
     assert np.all(runs["x500_exact"]["n_tx"] <= TABLE2), runs["x500_exact"]["n_tx"]
     assert runs["x500_exact"]["n_tx"].sum() > runs["x500"]["n_tx"].sum()
@@ -56,7 +55,7 @@ def test_x500_exact_noise_findings():
     goes over Table 2 on more channels than x500.ssv (medians over 10 seeds: five against one)."""
     r = run_inprocess(P.scenario("x500_exact", plant=noise_parameters(1e-3, 1e-3, 5e-3, 5e-3)))
     assert np.all(r["n_tx"] <= TABLE2), r["n_tx"]
-    assert np.abs(r["error"][r["time"] >= 12.0]).max() < 0.05
+    assert error_after(r).max() < 0.05
     tc = noise_parameters(3e-4, 3e-4, 1e-3, 1e-3, tc=0.02)
     over = {n: int((run_inprocess(P.scenario(n, plant=tc))["n_tx"] > TABLE2).sum()) for n in ("x500", "x500_exact")}
     assert over["x500_exact"] > over["x500"], over

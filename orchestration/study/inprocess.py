@@ -54,3 +54,9 @@ def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
         plant.step(t, h, c[0], (c[1], c[2], c[3]), (u[3], u[4], u[5]))
     return {"time": h * np.arange(n + 1), "eta": eta, "v1": v1, "u_a": u_a, "n_tx": ctrl.transmissions.copy(),
             "error": error, "saturated": saturated}
+
+
+def error_after(run: dict[str, np.ndarray], t_settle: float = 12.0) -> np.ndarray:
+    """Largest |true tracking error| per channel over t >= t_settle [rad, m] of a run_inprocess
+    result (issue 8's "after 12 s" targets)."""
+    return np.abs(run["error"][run["time"] >= t_settle]).max(0)

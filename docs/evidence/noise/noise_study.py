@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from controller_fmu import profiles as controller_profiles
-from orchestration.study.inprocess import run_inprocess
+from orchestration.study.inprocess import error_after, run_inprocess
 from orchestration.study.profiles import scenario
 from orchestration.study.results import markdown_table
 from plant_fmu.sensors import noise_parameters
@@ -64,7 +64,7 @@ def one(profile, trigger, level, seed, controller):
     r = run_inprocess(scenario(profile, controller={**controller, "trigger": trigger},
                                plant=noise_parameters(ang, pos, rate, vel, tc=tc, seed=seed)))
     t = r["time"]
-    return (np.abs(r["error"][t >= T_SETTLE]).max(0), r["n_tx"], 100 * r["saturated"][t >= T_SAT].mean(),
+    return (error_after(r, T_SETTLE), r["n_tx"], 100 * r["saturated"][t >= T_SAT].mean(),
             float(np.abs(r["error"]).max()))
 
 
