@@ -96,12 +96,13 @@ def test_bad_noise_settings_are_named(start, words):
 
 
 def test_x500_dob_ff_wn_keeps_the_trigger_under_table_2_at_l1():
-    """README and docs/FLIGHT.md ("Measurement noise"): with L1 white noise, x500.ssv's x channel
-    (dob_ff_wn 50 rad/s on z, x, y) transmits under Table 2; without the low-pass the x trigger
-    fires more than twice Table 2's count (medians over 10 seeds in docs/evidence/noise/). Both
-    with the noise-aware trigger off."""
+    """README and docs/FLIGHT.md ("Measurement noise"): with L1 white noise, x500.ssv (dob_ff_wn
+    50 rad/s on z, x, y) transmits under Table 2 on every channel (measured, seed 0: 398, 539,
+    166, 95, 99, 91; every one of the 10 seeds in docs/evidence/noise/ as well); without the
+    low-pass the x trigger fires more than twice Table 2's count. Both with the noise-aware
+    trigger off."""
     with_ff = run_inprocess(scenario("x500", plant=L1, controller=NK_OFF))["n_tx"]
-    assert with_ff[4] <= TABLE2[4], with_ff
+    assert np.all(with_ff <= TABLE2), with_ff
     off = run_inprocess(scenario("x500", plant=L1, controller={**FF_OFF, **NK_OFF}))["n_tx"]
     assert off[4] > 2 * TABLE2[4], off
 
