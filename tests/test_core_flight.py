@@ -401,12 +401,12 @@ def test_u_switch_keeps_paper_x_converging_at_mu_half(s2_scale):
     the profile's u_switch the position errors after 12 s are under issue 8's 0.05 m; with
     u_switch off they are over 0.2 m (the bias onsets' transients widen the band and the
     inflated law)."""
-    from orchestration.study.inprocess import run_inprocess
+    from orchestration.study.inprocess import error_after, run_inprocess
     from orchestration.study.profiles import scenario
 
     s2 = {k: v * s2_scale for k, v in scenario("flight").controller.items() if k.startswith("s2_")}
     worst = {}
     for label, extra in (("on", {}), ("off", {f"u_switch_{i}": 0.0 for i in range(1, 7)})):
         r = run_inprocess(scenario("flight", controller={**{f"mu_{i}": 0.5 for i in range(1, 7)}, **s2, **extra}))
-        worst[label] = np.abs(r["v1"][r["time"] >= 12.0, 3:]).max()
+        worst[label] = error_after(r)[3:].max()  # no noise: the error is v1
     assert worst["on"] < 0.05 < 0.2 < worst["off"], worst

@@ -10,15 +10,11 @@ import numpy as np
 import pytest
 
 from controller_fmu import kernels as K
-from controller_fmu.core import Controller
 from controller_fmu.parameters import ControllerParameters
-from controller_fmu.reference import paper_reference
 from fmu_common.accel import python_function
 from fmu_common.tables import replace_flat
 from orchestration.study.inprocess import error_after, run_inprocess
 from orchestration.study.profiles import scenario
-from plant_fmu.dynamics import Plant
-from plant_fmu.parameters import PlantParameters
 
 ZOH = {f"hold_slope_{i}": 0.0 for i in range(1, 7)}
 _commit_hold = python_function(K.commit_hold)
@@ -28,25 +24,19 @@ def _record(controller=None, t_stop=3.0):
     """x500 loop at 5 ms through the cores, per sample: t, beta, u_a, events, the observer's
     feed-forward (x500.ssv's mu_base = feedback counts u_a less it) and the band's absolute
     share s2_eff that the sample's trigger used."""
-    sc = scenario("x500", controller=controller)
-    plant = Plant(replace_flat(PlantParameters(), sc.plant_parameters()))
-    ctrl = Controller(replace_flat(ControllerParameters(), sc.controller))
-    n = int(round(t_stop / sc.h))
+    sc = replace(scenario("x500", controller=controller), t_stop=t_stop)
     rec = {k: [] for k in ("t", "beta", "u_a", "ev", "ff", "s2")}
-    for k in range(n):
-        t = k * sc.h
-        xm = plant.measure(plant.x)
-        s2 = ctrl.trigger_s2
-        ref, ref_dot = paper_reference(t)
-        out = ctrl.evaluate(t, tuple(xm[:6]), tuple(xm[6:]), ref, ref_dot)
+    ctrls = []
+
+    def sample(t, ctrl, out):
         ff = np.asarray(out._ob[K.O_FF:K.O_FF + 6])  # the kernels' output buffer
-        for key, v in (("t", t), ("beta", out.beta), ("u_a", out.u_a), ("ev", out.events), ("ff", ff), ("s2", s2)):
+        for key, v in (("t", t), ("beta", out.beta), ("u_a", out.u_a), ("ev", out.events), ("ff", ff),
+                       ("s2", ctrl.trigger_s2)):
             rec[key].append(np.array(v, dtype=float))
-        ctrl.commit(out)
-        ctrl.advance(t, sc.h, out)
-        c, u = out.u_cmd.tolist(), out.u_a.tolist()
-        plant.step(t, sc.h, c[0], (c[1], c[2], c[3]), (u[3], u[4], u[5]))
-    return {k: np.array(v) for k, v in rec.items()}, ctrl.p
+        ctrls[:] = [ctrl]
+
+    run_inprocess(sc, on_sample=sample)
+    return {k: np.array(v) for k, v in rec.items()}, ctrls[0].p
 
 
 def test_between_events_the_input_follows_the_secant_of_the_last_two_transmissions():

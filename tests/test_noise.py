@@ -14,7 +14,7 @@ from controller_fmu.parameters import ControllerParameters
 from controller_fmu.reference import paper_reference
 from fmu_common.accel import python_function
 from fmu_common.tables import replace_flat
-from orchestration.study.inprocess import run_inprocess
+from orchestration.study.inprocess import error_after, run_inprocess
 from orchestration.study.profiles import scenario
 from plant_fmu.dynamics import Plant
 from plant_fmu.parameters import PlantParameters
@@ -115,9 +115,7 @@ def test_findings_on_noise_at_l3():
     hold; the flight profile on paper_x saturates its mixer most of the time (median 87 %)."""
     for controller, floods in ((None, False), (NK_OFF, True)):
         r = run_inprocess(scenario("x500", plant=L3, controller=controller))
-        after = r["time"] >= 12.0
-        assert np.abs(r["error"][after, 3:]).max() < 0.05
-        assert np.abs(r["error"][after, :3]).max() < 0.05
+        assert error_after(r).max() < 0.05
         if floods:
             assert r["n_tx"][4] > 2 * TABLE2[4], r["n_tx"]
         else:

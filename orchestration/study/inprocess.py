@@ -9,6 +9,8 @@ noise of plant_fmu/sensors.py when the plant's sd_eta / sd_eta_dot are set), as 
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from controller_fmu.core import Controller
@@ -21,10 +23,11 @@ from plant_fmu.parameters import PlantParameters
 from .scenario import Scenario
 
 
-def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
+def run_inprocess(scenario: Scenario | None = None, on_sample: Callable | None = None) -> dict[str, np.ndarray]:
     """Returns arrays: time [s], eta (N+1, 6), v1 (N+1, 6), u_a (N+1, 6), n_tx (6,); error (N+1, 6),
     the true tracking error (v1 less the measurement noise of eta; v1 itself without noise) and
-    saturated (N+1,), the plant's mixer_saturated."""
+    saturated (N+1,), the plant's mixer_saturated. on_sample(t, controller, output), if given, is
+    called at every sample before the controller commits it (for what the arrays do not hold)."""
     sc = scenario or Scenario()
     plant = Plant(replace_flat(PlantParameters(), sc.plant_parameters()))
     ctrl = Controller(replace_flat(ControllerParameters(), sc.controller))
@@ -47,6 +50,8 @@ def run_inprocess(scenario: Scenario | None = None) -> dict[str, np.ndarray]:
         # true - eta_d: eta_d is what the controller made of its measurements
         error[k] = out.v1 if plant.sensor is None else out.v1 - plant.sensor.n[:6]
         eta[k] = x[:6]; v1[k] = out.v1; u_a[k] = out.u_a; saturated[k] = plant.mixer_saturated
+        if on_sample is not None:
+            on_sample(t, ctrl, out)
         if k == n:
             break
         ctrl.commit(out)
