@@ -70,7 +70,7 @@ PARAMETER_DOCS = {
     "R_d": ("s", "filter constant of the phi_d/theta_d differentiator (filter of eq. 4)"),
     "L1_d": ("1", "gain L1 of the phi_d/theta_d differentiator"),
     "L2_d": ("1", "gain L2 of the phi_d/theta_d differentiator"),
-    "attitude_reference": (None, "phi_d, theta_d, tau_T from 'transmitted' u_a or 'intermediate' beta"),
+    "attitude_reference": (None, "phi_d, theta_d, tau_T from 'transmitted' u_a or 'intermediate' beta; 'split': phi_d, theta_d from beta, tau_T from u_a"),
     "thrust_floor": ("1", "if > 0, u_4 + m g is kept >= thrust_floor*m*g in the conversion (0: the paper's formula)"),
     "tilt_max": ("rad", "bound on phi_d and theta_d"),
     "scheme": (None, "'FTCFB' (paper), 'CFB' or 'DSC' baseline"),

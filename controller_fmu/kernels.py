@@ -80,6 +80,7 @@ _CENTERS = _SC + 39  # the fuzzy centres follow
 FTCFB, CFB, DSC = (float(SCHEMES.index(s)) for s in ("FTCFB", "CFB", "DSC"))
 TIME_TRIGGERED = float(TRIGGER_MODES.index("time"))
 TRANSMITTED = float(ATTITUDE_REFERENCE_SOURCES.index("transmitted"))
+SPLIT = float(ATTITUDE_REFERENCE_SOURCES.index("split"))
 LINEAR = float(BETA_FORMS.index("linear"))
 FEEDBACK = float(MU_BASES.index("feedback"))
 
@@ -454,6 +455,8 @@ def _evaluate(P, X, A, u_a, tx, initialized, t, s, ob, ev):
     # position-to-attitude conversion
     src = O_UA if P[_ATTSRC] == TRANSMITTED else O_BETA
     tau_T, phi_d, theta_d = attitude_reference(P, ob[src + 3], ob[src + 4], ob[src + 5], s[S_ETA + 2])
+    if P[_ATTSRC] == SPLIT:  # the references from beta above, the thrust sent from the held u_a
+        tau_T = attitude_reference(P, ob[O_UA + 3], ob[O_UA + 4], ob[O_UA + 5], s[S_ETA + 2])[0]
     ob[O_TAU] = tau_T
     ob[O_RAW] = phi_d
     ob[O_RAW + 1] = theta_d

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, fields
 N_CHANNELS = 6
 SCHEMES = ("FTCFB", "CFB", "DSC")
 TRIGGER_MODES = ("event", "time")
-ATTITUDE_REFERENCE_SOURCES = ("transmitted", "intermediate")
+ATTITUDE_REFERENCE_SOURCES = ("transmitted", "intermediate", "split")
 BETA_FORMS = ("tanh", "linear")
 MU_BASES = ("u_a", "feedback")
 ROTOR_LAYOUTS = ("x", "plus")
@@ -74,7 +74,10 @@ class ControllerParameters:
     L1_d: float = 8.0
     L2_d: float = 5.0
     # open: phi_d, theta_d, tau_T are computed from the transmitted u_a (what the actuators
-    # get) or from the intermediate law beta (paper: from u^f, which no controller can measure)
+    # get) or from the intermediate law beta (paper: from u^f, which no controller can measure);
+    # "split" (flight profile): phi_d, theta_d from beta, tau_T from the transmitted u_a. On a
+    # rotor vehicle the attitude references stay inside the controller and only tau_T and the
+    # torques are sent, so z, x, y events then gate the thrust command alone
     attitude_reference: str = "transmitted"
     # --- practical limits (not in the paper) ---
     # thrust positivity: u4 + m g is kept >= thrust_floor * m g before the conversion; 0 is the

@@ -322,6 +322,17 @@ def test_conversion_from_beta_when_asked():
     assert [out.eta_d[0], out.eta_d[1]] == approx([phi_d, theta_d])
 
 
+def test_split_conversion_references_from_beta_thrust_from_the_held_input():
+    """attitude_reference = "split": phi_d, theta_d from beta_4..6, tau_T from the held u_a_4..6
+    (the constructed sample holds z, so the two differ)."""
+    _, held, exp, _ = constructed()
+    _, out, exp_b, P = constructed(attitude_reference="split")
+    _, phi_d, theta_d = conversion(*(exp_b["ch"][i]["beta"] for i in (3, 4, 5)), ETA[2], P)
+    assert out.tau_T == approx(held.tau_T) and out.tau_T == approx(exp["tau_T"])
+    assert [out.eta_d[0], out.eta_d[1]] == approx([phi_d, theta_d])
+    assert [out.eta_d[0], out.eta_d[1]] != approx([held.eta_d[0], held.eta_d[1]])
+
+
 @pytest.mark.parametrize("u_pos,psi,floor,what", [
     ((1.5, 2.0, -1.2), 0.4, 0.1, "nominal"),
     ((-20.0, 0.8, 0.5), 0.3, 0.1, "thrust floor: u4 + m g = 1.58 N < 0.1 m g = 2.158 N"),

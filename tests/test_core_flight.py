@@ -399,8 +399,8 @@ def test_u_switch_keeps_paper_x_converging_at_mu_half(s2_scale):
     """The flight profile on paper_x (both cores in-process, 5 ms, the physical scenario) with
     mu = 0.5 on every channel and s2 times 0.25 or 1, the flight_trigger campaign's corners: with
     the profile's u_switch the position errors after 12 s are under issue 8's 0.05 m; with
-    u_switch off they are over 0.2 m (the bias onsets' transients widen the band and the
-    inflated law)."""
+    u_switch off they are over it (the bias onsets' transients widen the band and the inflated
+    law; measured 0.158 and 0.091 m with flight.ssv #45, over 0.2 m with #44)."""
     from orchestration.study.inprocess import error_after, run_inprocess
     from orchestration.study.profiles import scenario
 
@@ -409,4 +409,4 @@ def test_u_switch_keeps_paper_x_converging_at_mu_half(s2_scale):
     for label, extra in (("on", {}), ("off", {f"u_switch_{i}": 0.0 for i in range(1, 7)})):
         r = run_inprocess(scenario("flight", controller={**{f"mu_{i}": 0.5 for i in range(1, 7)}, **s2, **extra}))
         worst[label] = error_after(r)[3:].max()  # no noise: the error is v1
-    assert worst["on"] < 0.05 < 0.2 < worst["off"], worst
+    assert worst["on"] < 0.05 < worst["off"], worst
