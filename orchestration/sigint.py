@@ -8,6 +8,13 @@ script installs `handler` instead. It raises the same KeyboardInterrupt and also
 that the command stops at the next point where it can: before a run or a campaign starts
 (`raise_if_pending`, from master.deferred_sigint and campaign.runner.SigintGuard), or when it
 ends (orchestration.cli.main). Standard library only: it is installed before anything is imported.
+
+While a module is being imported the handler only records the Ctrl-C. Raised there, the
+KeyboardInterrupt can land inside an extension module's initialisation: matplotlib's ft2font
+(pybind11) turned it into "ImportError: initialization failed", and the half-built module then
+aborted the interpreter at exit ("PyThreadState_Get: the function must be called with the GIL
+held", exit -6; seen in CI, a Ctrl-C while `quadfmu campaign` imported its report module). The
+import finishes and the command stops at its next check, as for a dropped Ctrl-C.
 """
 from __future__ import annotations
 
@@ -17,9 +24,20 @@ import sys
 _pending = False  # a SIGINT came that no one has acted on yet
 
 
+def _importing(frame) -> bool:
+    """Whether frame runs under an import (importlib's bootstrap is on the stack)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
+
+
 def handler(signum, frame):
     global _pending
     _pending = True
+    if _importing(frame):
+        return  # recorded: acted on at the next check (module docstring)
     raise KeyboardInterrupt
 
 

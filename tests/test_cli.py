@@ -92,6 +92,33 @@ def test_a_ctrl_c_that_a_ctypes_callback_dropped_stops_the_next_run(python_sigin
         sys.unraisablehook = sys.__unraisablehook__
 
 
+def test_a_ctrl_c_during_an_import_is_recorded_and_acted_on_after_it(python_sigint, tmp_path, monkeypatch):
+    """orchestration.sigint: raised inside an import, a KeyboardInterrupt can land in an extension
+    module's initialisation (matplotlib's ft2font turned it into an ImportError, and the interpreter
+    then aborted at exit, -6, in CI). The handler records a Ctrl-C that comes during an import, the
+    import completes, and the next check stops the command; outside an import it raises at once."""
+    from orchestration import sigint
+
+    (tmp_path / "slow_module_for_sigint.py").write_text(
+        "import os, signal\nos.kill(os.getpid(), signal.SIGINT)\nDONE = True\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sigint.install()
+    try:
+        import slow_module_for_sigint  # noqa: F401  (the Ctrl-C comes in its top level)
+        assert slow_module_for_sigint.DONE
+        with pytest.raises(KeyboardInterrupt):
+            with deferred_sigint():
+                pytest.fail("the run started after a Ctrl-C")
+        assert not sigint.take_pending()
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+    finally:
+        sys.modules.pop("slow_module_for_sigint", None)
+        sigint.take_pending()
+        sys.unraisablehook = sys.__unraisablehook__
+
+
 def test_second_sigint_kills_the_process():
     code = ("import os, signal, time\nfrom orchestration.fmi.master import deferred_sigint\n"
             "with deferred_sigint():\n    os.kill(os.getpid(), signal.SIGINT)\n    print('first', flush=True)\n"
