@@ -5,6 +5,8 @@ them, and u_switch 0.2 N. The findings behind each, through the two cores in-pro
 each (the 10- and 20-run spreads through the FMUs are in docs/FLIGHT.md)."""
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 import pytest
 
@@ -19,14 +21,20 @@ PROFILE_44 = {"attitude_reference": "transmitted", "s2_1": 0.18, "s2_2": 0.05, "
               "band_share_2": 1.0}
 
 
+@lru_cache(maxsize=None)
+def _flight(h: float = 0.005, **controller) -> dict:
+    """One in-process run of the flight scenario (the tests below share the shipped profile's)."""
+    return run_inprocess(P.scenario("flight", h=h, controller=controller))
+
+
 @pytest.mark.parametrize("h", [0.001, 0.005])
 def test_flight_event_within_20_percent_of_time_triggered(h):
     """Issue 8's target: every channel's event-triggered error after 12 s within 20 % of the
     time-triggered run's, under Table 2. Measured, 1 ms: ratios 1.09, 1.12, 1.07, 1.03, 0.92,
     1.00 with 621, 798, 188, 201, 212, 249 transmissions (#44: pitch 1.32); 5 ms: 0.88, 0.99,
     1.11, 1.02, 0.98, 1.00 with 442, 555, 174, 177, 195, 225 (profile 43: yaw 1.37)."""
-    event = run_inprocess(P.scenario("flight", h=h))
-    time = run_inprocess(P.scenario("flight", h=h, controller={"trigger": "time"}))
+    event = _flight(h)
+    time = _flight(h, trigger="time")
     ratio = error_after(event) / error_after(time)
     assert np.all(ratio <= 1.2), ratio
     assert np.all(event["n_tx"] <= TABLE2), event["n_tx"]
@@ -36,8 +44,8 @@ def test_flight_split_reference_pays_for_the_narrower_roll_pitch_band():
     """With the attitude references from the held u_a ("transmitted") and the same thresholds, each
     x or y transmission steps phi_d or theta_d, and roll and pitch go over Table 2 at 1 ms
     (measured 1437, 2921 against 712, 1636); the split sends 621, 798."""
-    split = run_inprocess(P.scenario("flight", h=0.001))
-    held = run_inprocess(P.scenario("flight", h=0.001, controller={"attitude_reference": "transmitted"}))
+    split = _flight(0.001)
+    held = _flight(0.001, attitude_reference="transmitted")
     assert np.all(split["n_tx"][:2] <= TABLE2[:2]), split["n_tx"]
     assert np.all(held["n_tx"][:2] > TABLE2[:2]), held["n_tx"]
 
@@ -45,8 +53,8 @@ def test_flight_split_reference_pays_for_the_narrower_roll_pitch_band():
 def test_flight_hold_pays_for_the_lower_thresholds():
     """With the zero-order hold on z, x, y and the same thresholds, z, x and y go over Table 2
     (measured 281, 414, 409 against 271, 246, 260); the hold sends 177, 195, 225."""
-    held = run_inprocess(P.scenario("flight"))
-    zoh = run_inprocess(P.scenario("flight", controller=ZERO_ORDER_HOLD))
+    held = _flight()
+    zoh = _flight(**ZERO_ORDER_HOLD)
     assert np.all(held["n_tx"][3:] <= TABLE2[3:]), held["n_tx"]
     assert np.all(zoh["n_tx"][3:] > TABLE2[3:]), zoh["n_tx"]
 
