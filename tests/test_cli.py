@@ -53,19 +53,6 @@ def python_sigint():
     signal.signal(signal.SIGINT, previous)
 
 
-@pytest.fixture
-def console_sigint(python_sigint):
-    """The console script's SIGINT handler (orchestration.sigint.install) for the test; afterwards
-    nothing pending and the interpreter's unraisable hook back."""
-    from orchestration import sigint
-
-    sigint.install()
-    assert signal.getsignal(signal.SIGINT) is sigint.handler
-    yield sigint
-    sigint.take_pending()
-    sys.unraisablehook = sys.__unraisablehook__
-
-
 def test_first_sigint_sets_the_flag_and_is_raised_after_the_block(python_sigint):
     """A Ctrl-C that no master loop polled is not lost: KeyboardInterrupt once the block ends,
     and the default handler is back."""
@@ -77,45 +64,59 @@ def test_first_sigint_sets_the_flag_and_is_raised_after_the_block(python_sigint)
     assert not STOP.requested
 
 
-def test_a_ctrl_c_that_a_ctypes_callback_dropped_stops_the_next_run(console_sigint):
+def test_a_ctrl_c_that_a_ctypes_callback_dropped_stops_the_next_run(python_sigint):
     """orchestration.sigint: KeyboardInterrupt raised inside a ctypes callback is dropped by
     ctypes (llvmlite's object-cache hook did so in CI, and the command ran to its end with exit
     0). The console script's handler records it, and the next run refuses to start."""
     import ctypes
 
-    compare = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int))
+    from orchestration import sigint
 
-    def cmp(a, b):
-        os.kill(os.getpid(), signal.SIGINT)  # the handler raises here, inside the callback
-        return a[0] - b[0]
+    sigint.install()
+    try:
+        assert signal.getsignal(signal.SIGINT) is sigint.handler
+        compare = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int))
 
-    values = (ctypes.c_int * 2)(2, 1)
-    ctypes.CDLL(None).qsort(values, 2, ctypes.sizeof(ctypes.c_int), compare(cmp))
-    # still here: ctypes dropped the KeyboardInterrupt
-    with pytest.raises(KeyboardInterrupt):
-        with deferred_sigint():
-            pytest.fail("the run started after a Ctrl-C")
-    assert not console_sigint.take_pending()  # acted on once
+        def cmp(a, b):
+            os.kill(os.getpid(), signal.SIGINT)  # the handler raises here, inside the callback
+            return a[0] - b[0]
+
+        values = (ctypes.c_int * 2)(2, 1)
+        ctypes.CDLL(None).qsort(values, 2, ctypes.sizeof(ctypes.c_int), compare(cmp))
+        # still here: ctypes dropped the KeyboardInterrupt
+        with pytest.raises(KeyboardInterrupt):
+            with deferred_sigint():
+                pytest.fail("the run started after a Ctrl-C")
+        assert not sigint.take_pending()  # acted on once
+    finally:
+        sys.unraisablehook = sys.__unraisablehook__
 
 
-def test_a_ctrl_c_during_an_import_is_recorded_and_acted_on_after_it(console_sigint, tmp_path, monkeypatch, request):
+def test_a_ctrl_c_during_an_import_is_recorded_and_acted_on_after_it(python_sigint, tmp_path, monkeypatch):
     """orchestration.sigint: raised inside an import, a KeyboardInterrupt can land in an extension
     module's initialisation (matplotlib's ft2font turned it into an ImportError, and the interpreter
     then aborted at exit, -6, in CI). The handler records a Ctrl-C that comes during an import, the
     import completes, and the next check stops the command; outside an import it raises at once."""
+    from orchestration import sigint
+
     (tmp_path / "slow_module_for_sigint.py").write_text(
         "import os, signal\nos.kill(os.getpid(), signal.SIGINT)\nDONE = True\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    request.addfinalizer(lambda: sys.modules.pop("slow_module_for_sigint", None))
-    import slow_module_for_sigint  # (the Ctrl-C comes in its top level)
-    assert slow_module_for_sigint.DONE
-    with pytest.raises(KeyboardInterrupt):
-        with deferred_sigint():
-            pytest.fail("the run started after a Ctrl-C")
-    assert not console_sigint.take_pending()
-    with pytest.raises(KeyboardInterrupt):
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(1)
+    sigint.install()
+    try:
+        import slow_module_for_sigint  # noqa: F401  (the Ctrl-C comes in its top level)
+        assert slow_module_for_sigint.DONE
+        with pytest.raises(KeyboardInterrupt):
+            with deferred_sigint():
+                pytest.fail("the run started after a Ctrl-C")
+        assert not sigint.take_pending()
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+    finally:
+        sys.modules.pop("slow_module_for_sigint", None)
+        sigint.take_pending()
+        sys.unraisablehook = sys.__unraisablehook__
 
 
 def test_second_sigint_kills_the_process():
