@@ -432,8 +432,8 @@ def make_parser() -> argparse.ArgumentParser:
     c.add_argument("--output", "-o", type=folder, help="results folder (default: campaigns_out/NAME)")
     c.add_argument("--profile", choices=PROFILES,
                    help="run the spec's cases from this profile instead of its [campaign] profile; the "
-                        "campaign is then named PROFILE_REST (e.g. x500_rotor_loss.toml --profile x500_exact: "
-                        "x500_exact_rotor_loss)")
+                        "campaign is then named PROFILE_REST (e.g. flight_rotor_loss.toml --profile x500: "
+                        "x500_rotor_loss)")
     c.add_argument("--scheduler", help="existing dask scheduler, e.g. tcp://HOST:8786 (default: a local cluster)")
     c.add_argument("--workers", type=positive_int, help="local worker processes (default: one per core)")
     c.add_argument("--max-cases", type=positive_int, help="run at most this many new cases (resume later)")

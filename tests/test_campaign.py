@@ -114,15 +114,16 @@ def test_bad_spec_is_refused_with_the_field(edit, message):
 
 def test_profile_override_is_the_spec_with_that_profile():
     """`quadfmu campaign SPEC --profile P` (and feasibility): the spec with [campaign] profile = P,
-    named P_REST; docs/evidence/campaigns/x500_exact_*/ came from copies of campaigns/x500_*.toml
-    edited that way, which this replaces."""
-    text = (Path(__file__).resolve().parents[1] / "campaigns" / "x500_rotor_loss.toml").read_text()
-    by_hand = parse_spec(text.replace('profile = "x500"', 'profile = "x500_exact"')
-                         .replace('name = "x500_rotor_loss"', 'name = "x500_exact_rotor_loss"'))
-    over = parse_spec(text, profile="x500_exact")
-    assert over == by_hand and over.name == "x500_exact_rotor_loss" and over.profile == "x500_exact"
-    assert over.base_controller != parse_spec(text).base_controller
-    assert parse_spec(text, profile="x500") == parse_spec(text)
+    named P_REST; docs/evidence/campaigns/x500_*/ and x500_exact_*/ came from copies of
+    campaigns/flight_*.toml edited that way, which this replaces."""
+    text = (Path(__file__).resolve().parents[1] / "campaigns" / "flight_rotor_loss.toml").read_text()
+    for profile in ("x500", "x500_exact"):
+        by_hand = parse_spec(text.replace('profile = "flight"', f'profile = "{profile}"')
+                             .replace('name = "flight_rotor_loss"', f'name = "{profile}_rotor_loss"'))
+        over = parse_spec(text, profile=profile)
+        assert over == by_hand and over.name == f"{profile}_rotor_loss" and over.profile == profile
+        assert over.base_controller != parse_spec(text).base_controller
+    assert parse_spec(text, profile="flight") == parse_spec(text)
     assert parse_spec(SPEC.format(t_stop=0.3, rho="[1.0]"), profile="flight").name == "flight_small"
     with pytest.raises(SpecError, match=r"--profile 'nope' is not one of \('paper', 'flight'"):
         parse_spec(text, profile="nope")

@@ -194,7 +194,7 @@ def parse_spec(text: str, *, source: str = "", profile: str | None = None) -> Ca
     value and what is valid. `profile` (the CLI's --profile) runs the same cases from another
     profile's start values: it replaces [campaign] profile, and the name's leading
     "<spec profile>_" becomes "<profile>_" (else "<profile>_" is prepended), so
-    x500_rotor_loss.toml with profile x500_exact is the campaign x500_exact_rotor_loss."""
+    flight_rotor_loss.toml with profile x500 is the campaign x500_rotor_loss."""
     ck = _Checker(source)
     try:
         data = tomllib.loads(text)
