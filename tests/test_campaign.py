@@ -553,7 +553,7 @@ def _check_files(out: Path, n_cases: int) -> list[dict]:
         with open(out / "results.csv", newline="") as fh:
             assert len(list(csv.DictReader(fh))) == n_cases
     if (out / "summary.md").exists():
-        assert (out / "summary.md").read_text().rstrip().endswith("Raw rows: results.jsonl / results.csv.")
+        assert (out / "summary.md").read_text().rstrip().endswith("the ledger results.jsonl).")
     for png in out.glob("*.png"):
         assert png.read_bytes().endswith(b"IEND\xaeB`\x82"), f"{png.name} is truncated"
     return rows

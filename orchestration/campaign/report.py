@@ -205,7 +205,8 @@ def summarise(spec: CampaignSpec, rows, out_dir, *, dpi: int = 150) -> dict[str,
             r["outcome"], "-" if yaw is None else f"{yaw:.4f}", "-" if pos is None else f"{pos:.4f}",
             "-" if tx is None else str(tx), "-" if r.get("t_end") is None else f"{r['t_end']:.4g}"]) + " |")
     lines += ["", "Figures: [severity.png](severity.png), [success_map.png](success_map.png), "
-              "[tradeoff.png](tradeoff.png). Raw rows: results.jsonl / results.csv."]
+              "[tradeoff.png](tradeoff.png). Raw rows: results.csv (every row with its resume key: the ledger "
+              "results.jsonl)."]
     write_text_atomic(out / "summary.md", "\n".join(lines) + "\n")
     files.append(out / "summary.md")
     return {"files": [str(f) for f in files], "stops_coping": coping, "counts": counts}
