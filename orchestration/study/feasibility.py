@@ -346,13 +346,17 @@ def check_start_values(plant: Mapping[str, object], *, t_stop: float, h: float, 
 
 
 # ----------------------------------------------------------------------------- campaigns, CLI
-def campaign_rows(spec, *, lp_h: Optional[float] = None) -> list[dict]:
+def campaign_rows(spec, *, lp_h: Optional[float] = None, causal: Optional[float] = None,
+                  prediction: str = "present") -> list[dict]:
     """Per case of a campaign spec (orchestration.campaign.spec.CampaignSpec): its axes, feasible
     yes/no, the first instant that does not fit (channel, shortfall) and the least error forced,
     on the campaign's grid; the verdict counts the instants from t_settle on (the window its
     convergence is judged on), the first instant reported is the first of the whole run. With
-    lp_h [s], also the least error with foresight (orchestration.study.least_error) on that grid."""
+    lp_h [s], also the least error with foresight (orchestration.study.least_error) on that grid;
+    with causal [s], the least error without foresight (orchestration.study.receding) over that
+    horizon with that prediction."""
     from .least_error import least_error
+    from .receding import receding_error
 
     out = []
     for case in spec.cases():
@@ -373,6 +377,11 @@ def campaign_rows(spec, *, lp_h: Optional[float] = None) -> list[dict]:
         if lp_h is not None:
             lp = least_error(plant_parameters(plant), t_stop=spec.t_stop, t_settle=spec.t_settle, h=lp_h)
             row["lp"] = {"status": lp.status, "b": lp.b, "h": lp.h, "summary": lp.summary()}
+        if causal is not None:
+            rc = receding_error(plant_parameters(plant), t_stop=spec.t_stop, t_settle=spec.t_settle,
+                                horizon=causal, predict=prediction)
+            row["causal"] = {"b": rc.b, "per_channel": rc.per_channel, "horizon": rc.horizon, "prediction": rc.predict,
+                             "t_exit": rc.t_exit, "missed": rc.missed, "summary": rc.summary()}
         out.append(row)
     return out
 
@@ -382,7 +391,7 @@ def cmd_feasibility(args) -> int:
     from ..campaign.spec import load_spec
 
     spec = load_spec(args.spec, profile=args.profile)
-    rows = campaign_rows(spec, lp_h=args.least_error)
+    rows = campaign_rows(spec, lp_h=args.least_error, causal=args.causal, prediction=args.prediction)
     if args.json:
         print(json.dumps(rows, indent=1, default=float))
         return 0
@@ -401,6 +410,8 @@ def cmd_feasibility(args) -> int:
                   f"forced error {forced_s or '~0'}")
         if "lp" in row:
             print(f"    {row['lp']['summary']}")
+        if "causal" in row:
+            print(f"    {row['causal']['summary']}")
     return 0
 
 
@@ -423,4 +434,14 @@ def register(subparsers) -> None:
                    help="also the least error any controller could reach with foresight, after t_settle: a "
                         "linear program on the plant linearised about exact tracking, inputs held for H s "
                         "(default 0.05; 10-40 s per case where the rotors nearly suffice; each LP stops after 120 s)")
+    horizon = _ranged(float, "a number", lambda v: 0.05 <= v <= 20, "[0.05, 20] s")
+    p.add_argument("--causal", type=horizon, nargs="?", const=2.0, default=None, metavar="HORIZON",
+                   help="also the least error without foresight, after t_settle: a receding-horizon plan on the "
+                        "same linearised vehicle (h 0.05 s) that knows the state and the present biases, "
+                        "disturbances and faults, predicts them over HORIZON s (default 2) and replans every "
+                        "step (about 1-2 min per case where the rotors nearly suffice)")
+    from .receding import PREDICTIONS
+    p.add_argument("--prediction", choices=PREDICTIONS, default="present",
+                   help="with --causal: the present held (default), extrapolated at its last rate, or the "
+                        "true future (a check of the planner)")
     p.set_defaults(func=cmd_feasibility)

@@ -74,6 +74,22 @@ class LeastError:
         return f"LP solver failed: {self.message}"
 
 
+def dynamics_equalities(Ad: np.ndarray, Bd: np.ndarray, iu: int, ix: int, nv: int) -> sp.csr_matrix:
+    """The rows x_{k+1} - Ad_k x_k - Bd_k u_k = 0 (k = 0..steps-1) of an LP whose variables hold the
+    inputs u_k from column iu and the states x_k from column ix (nv columns in all)."""
+    steps, n, m = Bd.shape
+    blk_r, blk_c, blk_v = [], [], []
+    for k in range(steps):
+        blocks = ((np.eye(n), ix + (k + 1) * n), (-Ad[k], ix + k * n), (-Bd[k], iu + k * m))
+        for M, col0 in blocks:
+            r, c = np.nonzero(np.abs(M) > _PRUNE)
+            blk_r.append(k * n + r)
+            blk_c.append(col0 + c)
+            blk_v.append(M[r, c])
+    return sp.csr_matrix((np.concatenate(blk_v), (np.concatenate(blk_r), np.concatenate(blk_c))),
+                         shape=(steps * n, nv))
+
+
 def min_max_lp(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndarray, watch: np.ndarray,
                errors: Sequence[int], limit: float, *, time_limit: float = TIME_LIMIT
                ) -> tuple[str, Optional[float], Optional[np.ndarray], str]:
@@ -87,18 +103,7 @@ def min_max_lp(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndarray, w
     iu, ix = 0, steps * m
     ib = ix + N * n
     nv = ib + 1
-    # dynamics as equalities: x_{k+1} - Ad_k x_k - Bd_k u_k = 0, assembled per block
-    blk_r, blk_c, blk_v = [], [], []
-    for k in range(steps):
-        row0 = k * n
-        blocks = ((np.eye(n), ix + (k + 1) * n), (-Ad[k], ix + k * n), (-Bd[k], iu + k * m))
-        for M, col0 in blocks:
-            r, c = np.nonzero(np.abs(M) > _PRUNE)
-            blk_r.append(row0 + r)
-            blk_c.append(col0 + c)
-            blk_v.append(M[r, c])
-    A_eq = sp.csr_matrix((np.concatenate(blk_v), (np.concatenate(blk_r), np.concatenate(blk_c))),
-                         shape=(steps * n, nv))
+    A_eq = dynamics_equalities(Ad, Bd, iu, ix, nv)
     # |x_k[j]| <= b at the watched instants: +-x_k[j] - b <= 0
     ks = np.flatnonzero(watch)
     Cs = sp.csr_matrix(np.eye(n)[list(errors)])
@@ -163,16 +168,20 @@ def linearise(P, t: float, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np
     return Ax, Bq
 
 
-def least_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: float = 0.05,
-                limit: float = 0.3, time_limit: float = TIME_LIMIT) -> LeastError:
-    """The LP of the module docstring for plant parameters p (a rotor plant) on 0, h, ..., t_stop."""
+def check_ranges(h: float, t_stop: float, t_settle: float, *more) -> None:
+    """ValueError naming the value and its valid range for the grid step h, the run t_stop and
+    t_settle [s], and for each further (name, value, ok, range)."""
     for name, v, ok, rng in (("h", h, math.isfinite(h) and h > 0, "(0, inf)"),
                              ("t_stop", t_stop, math.isfinite(t_stop) and t_stop > 2 * h, f"({2 * h:g}, inf)"),
-                             ("t_settle", t_settle, 0 <= t_settle < t_stop, f"[0, {t_stop:g})"),
-                             ("limit", limit, limit > 0, "(0, inf]"),
-                             ("time_limit", time_limit, time_limit > 0, "(0, inf] s")):
+                             ("t_settle", t_settle, 0 <= t_settle < t_stop, f"[0, {t_stop:g})"), *more):
         if not ok:
             raise ValueError(f"{name} = {v!r} is outside the valid range {rng}")
+
+
+def linearised_vehicle(p: PlantParameters, t_stop: float, h: float):
+    """(t, feasibility.check on t, Ad, Bd) on the grid t = 0, h, ..., t_stop: the vehicle
+    linearised about exact tracking, x_{k+1} = Ad_k x_k + Bd_k (f - feas.f_k), f the four rotor
+    thrusts [N] (forward Euler, inputs held over each interval)."""
     t = np.arange(int(round(t_stop / h)) + 1) * h
     feas = F.check(p, t)  # validates p (rotors, no stuck rotor in the run) and gives the rotor ranges
     P = K.pack_parameters(p)
@@ -184,6 +193,15 @@ def least_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: float 
     for k in range(steps):
         Ax, Bq = linearise(P, float(t[k]), X[k], feas.demand[k])
         Ad[k], Bd[k] = np.eye(N_STATE) + h * Ax, h * (Bq @ W)  # forward Euler
+    return t, feas, Ad, Bd
+
+
+def least_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: float = 0.05,
+                limit: float = 0.3, time_limit: float = TIME_LIMIT) -> LeastError:
+    """The LP of the module docstring for plant parameters p (a rotor plant) on 0, h, ..., t_stop."""
+    check_ranges(h, t_stop, t_settle, ("limit", limit, limit > 0, "(0, inf]"),
+                 ("time_limit", time_limit, time_limit > 0, "(0, inf] s"))
+    t, feas, Ad, Bd = linearised_vehicle(p, t_stop, h)
     start = time.perf_counter()
     status, b, _, msg = min_max_lp(Ad, Bd, (feas.lo - feas.f)[:-1], (feas.hi - feas.f)[:-1], t >= t_settle,
                                    range(6), limit, time_limit=time_limit)  # the six tracking errors

@@ -1,0 +1,169 @@
+"""The least error without foresight: a receding-horizon plan that knows only the present.
+
+least_error gives the optimum of a plan that knows the whole future (biases, disturbances, fault
+onsets). A controller does not. This module estimates what an idealised causal controller reaches:
+at every instant of the grid it knows the state exactly and the present exactly (the nominal rotor
+thrusts that exact tracking needs now, i.e. the present biases, disturbances and rotor faults), it
+predicts the nominal thrusts over a horizon from the present alone, plans the rotor thrusts over
+that horizon by a linear program, applies the first interval's thrusts and plans again at the
+next instant. The vehicle it flies is least_error's: linearised about exact tracking, forward
+Euler, no motor lag, so between the planner and the vehicle there is no model error other than
+the prediction.
+
+Predictions (`predict`):
+- "present": the nominal thrusts stay at their present values over the horizon;
+- "linear": they go on changing at their last interval's rate;
+- "foresight": the true future (a check of the planner: with a long enough horizon it comes near
+  least_error's b; docs/FLIGHT.md gives both).
+
+The plan minimises the largest error over the horizon plus `reg` times their mean absolute value
+(without that term any plan under the largest error would do, and the first move is arbitrary).
+
+**What the number means.** The largest error after t_settle of this closed loop. Like
+least_error's, it holds while the deviations from exact tracking stay small: the first instant
+an angle or position error passes `limit` (0.3 rad or m) is reported, and beyond it the number
+only says that the error got that large, not how large it would get. A controller
+that predicts the biases better than these predictions (a model of their waveform, say) can do
+better; one without exact state, with estimation lag or motor lag usually does worse. It is an estimate
+for controllers that know the present and predict it forward, not a bound on every causal
+controller.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from plant_fmu.parameters import PlantParameters
+
+# scipy and least_error are imported where they are used: the CLI imports PREDICTIONS at start-up
+PREDICTIONS = ("present", "linear", "foresight")
+STEP_TIME_LIMIT = 300.0  # s, HiGHS gives up on one instant's plan after this (the instant then counts as
+# missed). A few plans of a run take 2-10 s; a limit near that would make the result depend on the load
+
+
+def plan_first_input(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndarray, x0: np.ndarray,
+                     errors: Sequence[int], *, reg: float = 0.1,
+                     time_limit: float = STEP_TIME_LIMIT) -> Optional[np.ndarray]:
+    """The first input of the plan over the horizon: min b + reg mean_j,e s_je over u_j in
+    [lo_j, hi_j] (j = 0..H-1) for x_{j+1} = Ad_j x_j + Bd_j u_j from x_0 = x0, with |x_j[e]| <= b
+    and |x_j[e]| <= s_je for j = 1..H and e in errors. Ad: (H, n, n); Bd: (H, n, m); lo, hi:
+    (H, m). None if the solver (HiGHS, stopped after time_limit s) gives no plan."""
+    import scipy.sparse as sp
+    from scipy.optimize import linprog
+
+    from .least_error import dynamics_equalities
+
+    H, n, m = Bd.shape
+    ne = len(errors)
+    iu, ix = 0, H * m
+    i_s = ix + (H + 1) * n
+    ib = i_s + H * ne
+    nv = ib + 1
+    A_eq = dynamics_equalities(Ad, Bd, iu, ix, nv)
+    # +-x_j[e] - s_je <= 0 and +-x_j[e] - b <= 0
+    j, q = np.meshgrid(np.arange(1, H + 1), np.arange(ne), indexing="ij")
+    xcol = (ix + j * n + np.asarray(errors)[q]).ravel()
+    scol = (i_s + (j - 1) * ne + q).ravel()
+    N = xcol.size
+    rows, cols, vals = [], [], []
+    for k, (sign, other) in enumerate(((1.0, scol), (-1.0, scol), (1.0, np.full(N, ib)), (-1.0, np.full(N, ib)))):
+        rk = k * N + np.arange(N)
+        rows += [rk, rk]
+        cols += [xcol, other]
+        vals += [np.full(N, sign), np.full(N, -1.0)]
+    A_ub = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(4 * N, nv))
+    bounds = np.vstack([np.column_stack([lo.ravel(), hi.ravel()]),
+                        np.column_stack([x0, x0]), np.full((H * n, 2), [-np.inf, np.inf]),
+                        np.full((H * ne + 1, 2), [0.0, np.inf])])
+    cost = np.zeros(nv)
+    cost[i_s:ib] = reg / (H * ne)
+    cost[ib] = 1.0
+    res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(A_ub.shape[0]), A_eq=A_eq, b_eq=np.zeros(H * n),
+                  bounds=bounds, method="highs", options={"time_limit": time_limit})
+    return res.x[:m] if res.status == 0 else None
+
+
+def receding_run(Ad: np.ndarray, Bd: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                 errors: Sequence[int], *, horizon: int, predict: str = "present", reg: float = 0.1,
+                 time_limit: float = STEP_TIME_LIMIT) -> tuple[np.ndarray, int]:
+    """The closed loop of the module docstring on x_{k+1} = Ad_k x_k + Bd_k (u_k - f_k), u_k in
+    [lo_k, hi_k], from x_0 = 0: f (N-1, m) the nominal inputs, known at k for the present only (as
+    `predict` says beyond it), lo, hi (N-1, m) the input ranges (known). Returns (x (N, n), the
+    number of instants without a plan, where the input closest to f_k was held)."""
+    if predict not in PREDICTIONS:
+        raise ValueError(f"predict = {predict!r} is not one of {PREDICTIONS}")
+    if not (isinstance(horizon, int) and horizon >= 1):
+        raise ValueError(f"horizon = {horizon!r} is outside the valid range (integers >= 1)")
+    steps, n, _ = Bd.shape
+    x = np.zeros((steps + 1, n))
+    missed = 0
+    for k in range(steps):
+        idx = np.arange(k, min(k + horizon, steps))
+        if predict == "foresight":
+            f_hat = f[idx]
+        else:
+            rate = f[k] - f[k - 1] if (predict == "linear" and k > 0) else 0.0
+            f_hat = f[k] + np.outer(idx - k, rate)
+        u = plan_first_input(Ad[idx], Bd[idx], lo[idx] - f_hat, hi[idx] - f_hat, x[k], errors, reg=reg,
+                             time_limit=time_limit)
+        if u is None:
+            missed += 1
+            u = np.zeros(Bd.shape[2])
+        u = np.clip(u, lo[k] - f[k], hi[k] - f[k])  # the present is known, so this is the plan's own range
+        x[k + 1] = Ad[k] @ x[k] + Bd[k] @ u
+    return x, missed
+
+
+@dataclass
+class RecedingError:
+    """b: the largest of the six tracking errors after t_settle [rad or m] of the receding-horizon
+    loop; per_channel: each error's largest after t_settle (phi, theta, psi, z, x, y); t_exit: the
+    first instant [s] an error passed limit (the linearisation's range), None if none did;
+    missed: instants without a plan; seconds: wall time."""
+
+    b: float
+    per_channel: tuple[float, ...]
+    predict: str
+    horizon: float
+    h: float
+    limit: float
+    t_exit: Optional[float]
+    missed: int
+    seconds: float
+
+    def summary(self) -> str:
+        what = ("receding-horizon error with the true future (a check of the planner)" if self.predict == "foresight"
+                else "least error without foresight")
+        how = f"receding horizon {self.horizon:g} s, prediction '{self.predict}', h {self.h:g} s" + (
+            f"; {self.missed} instants without a plan" if self.missed else "")
+        if self.t_exit is not None:
+            return (f"{what}: an error passes {self.limit:g} (rad, m) at t = {self.t_exit:.2f} s, where the "
+                    f"linearisation stops holding ({how})")
+        chans = ", ".join(f"{c} {v:.3g}" for c, v in zip(("phi", "theta", "psi", "z", "x", "y"), self.per_channel))
+        return f"{what} {self.b:.3g} rad or m ({chans}; {how})"
+
+
+def receding_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: float = 0.05,
+                   horizon: float = 2.0, predict: str = "present", reg: float = 0.1,
+                   limit: float = 0.3) -> RecedingError:
+    """receding_run on the vehicle of least_error (plant parameters p, a rotor plant) on 0, h, ...,
+    t_stop: the six tracking errors from exact tracking at t = 0."""
+    from .least_error import check_ranges, linearised_vehicle
+
+    check_ranges(h, t_stop, t_settle,
+                 ("horizon", horizon, math.isfinite(horizon) and horizon >= h, f"[h, inf) = [{h:g}, inf) s"),
+                 ("reg", reg, math.isfinite(reg) and reg >= 0, "[0, inf)"), ("limit", limit, limit > 0, "(0, inf]"))
+
+    start = time.perf_counter()
+    t, feas, Ad, Bd = linearised_vehicle(p, t_stop, h)
+    x, missed = receding_run(Ad, Bd, feas.f[:-1], feas.lo[:-1], feas.hi[:-1], range(6),
+                             horizon=int(round(horizon / h)), predict=predict, reg=reg)
+    e = np.abs(x[:, :6])
+    after = e[t >= t_settle].max(axis=0)
+    out = np.flatnonzero(e.max(axis=1) > limit)
+    return RecedingError(float(after.max()), tuple(float(v) for v in after), predict, horizon, h, limit,
+                         float(t[out[0]]) if out.size else None, missed, time.perf_counter() - start)

@@ -1,0 +1,106 @@
+"""orchestration.study.receding: the least error without foresight, a receding-horizon plan.
+
+The loop is checked on a double integrator with an unannounced forced run, where both answers
+are worked out by hand (knowing only the present, and with foresight); then on the vehicle."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestration.cli import main
+from orchestration.study import feasibility as F
+from orchestration.study import profiles
+from orchestration.study import receding as R
+
+H_GRID, SIGMA, D, U_MAX = 0.05, 0.1, 2.0, 10.0
+
+
+def _forced_run():
+    """e'' = u - f, u in [-U_MAX, U_MAX], forward Euler at H_GRID on [0, 6] s; f = U_MAX + SIGMA on
+    [2, 2 + D) s (so e'' <= -SIGMA there), 0 elsewhere."""
+    t = np.arange(0.0, 6.0 + 1e-9, H_GRID)
+    steps = len(t) - 1
+    Ad = np.tile(np.array([[1.0, H_GRID], [0.0, 1.0]]), (steps, 1, 1))
+    Bd = np.tile(np.array([[0.0], [H_GRID]]), (steps, 1, 1))
+    run = (t[:-1] >= 2.0 - 1e-9) & (t[:-1] < 2.0 + D - 1e-9)
+    f = np.where(run, U_MAX + SIGMA, 0.0)[:, None]
+    lo, hi = np.full((steps, 1), -U_MAX), np.full((steps, 1), U_MAX)
+    return Ad, Bd, f, lo, hi
+
+
+def _index(t: float) -> int:
+    return int(round(t / H_GRID))
+
+
+def test_the_present_alone_lets_the_run_push_the_error_by_hand():
+    # knowing only the present, the plan holds e = 0 until the run starts, then can do no better
+    # than e'' = -SIGMA: e falls SIGMA D^2/2 over the run, and stopping e' = -SIGMA D at U_MAX
+    # adds (SIGMA D)^2/(2 U_MAX); with foresight it enters the run at -SIGMA D^2/16 moving up and
+    # stays within SIGMA D^2/16 (test_least_error's hand optimum), 8 times less
+    Ad, Bd, f, lo, hi = _forced_run()
+    x, missed = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=60, predict="present")
+    assert missed == 0
+    by_hand = SIGMA * D ** 2 / 2 + (SIGMA * D) ** 2 / (2 * U_MAX)
+    assert np.abs(x[:, 0]).max() == pytest.approx(by_hand, rel=0.05)  # forward Euler at 0.05 s: +1.5 %
+    assert np.abs(x[_index(2.0), 0]) < 1e-9  # nothing moves before the run: the plan did not know
+    x, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=60, predict="foresight")
+    assert np.abs(x[:, 0]).max() == pytest.approx(SIGMA * D ** 2 / 16, rel=0.1)
+    # a horizon shorter than the run sees too little of it, even with foresight
+    x, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=20, predict="foresight")
+    assert np.abs(x[:, 0]).max() > 3 * SIGMA * D ** 2 / 16
+
+
+def _flight(**over) -> dict:
+    return {**profiles.scenario("flight").plant_parameters(), **over}
+
+
+def test_healthy_vehicle_tracks_with_zero_error():
+    clean = _flight(**{f"b_amp_{i}": 0.0 for i in range(1, 7)}, **{f"d_amp_{i}": 0.0 for i in range(1, 7)},
+                    **{f"rho_r_{j}": 1.0 for j in range(1, 5)})
+    r = R.receding_error(F.plant_parameters(clean), t_stop=6.0, t_settle=3.0, horizon=0.5)
+    assert r.b == pytest.approx(0.0, abs=1e-9) and r.missed == 0 and r.t_exit is None
+
+
+def test_every_rotor_at_07_is_not_met_knowing_only_the_present():
+    # docs/FLIGHT.md, robustness: every rotor at 0.7 on paper_x is met with foresight (least_error
+    # 0.012, tests/test_least_error.py) and not by a plan that knows the state and the present
+    # exactly and holds the present over its 2 s horizon (0.30, x and y): exact until 17 s, then
+    # the errors grow (with limit 0.25 the instant they pass it is reported)
+    plant = F.plant_parameters(_flight(**{f"rho_r_{j}": 0.7 for j in range(1, 5)}))
+    blind = R.receding_error(plant, t_stop=20.0, t_settle=12.0, horizon=2.0, predict="present", limit=0.25)
+    assert blind.missed == 0
+    assert 0.25 < blind.b < 0.3
+    assert 17.0 < blind.t_exit < 20.0
+    assert blind.summary() == (f"least error without foresight: an error passes 0.25 (rad, m) at t = {blind.t_exit:.2f} s, "
+                               "where the linearisation stops holding (receding horizon 2 s, prediction 'present', h 0.05 s)")
+
+
+def test_bad_input_names_the_value_and_range(capsys):
+    Ad, Bd, f, lo, hi = _forced_run()
+    with pytest.raises(ValueError, match=r"predict = 'psychic' is not one of \('present', 'linear', 'foresight'\)"):
+        R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=5, predict="psychic")
+    with pytest.raises(ValueError, match=r"horizon = 0 is outside the valid range \(integers >= 1\)"):
+        R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=0)
+    with pytest.raises(ValueError, match=r"horizon = 0.01 is outside the valid range \[h, inf\) = \[0.05, inf\) s"):
+        R.receding_error(F.plant_parameters(_flight()), t_stop=20.0, t_settle=12.0, horizon=0.01)
+    with pytest.raises(SystemExit) as e:
+        main(["feasibility", "campaigns/flight_all_rotors.toml", "--causal", "30"])
+    assert e.value.code == 2
+    assert "'30' is outside the valid range [0.05, 20] s" in capsys.readouterr().err
+
+
+def test_cli_adds_the_causal_error_per_case(capsys, tmp_path):
+    spec = tmp_path / "one.toml"
+    spec.write_text((Path("campaigns/flight_all_rotors.toml").read_text()
+                     .replace("values = [1.0, 0.9, 0.8, 0.7, 0.65, 0.6, 0.55, 0.5]", "values = [0.8]")
+                     .replace("t_stop = 20.0", "t_stop = 4.0").replace("t_settle = 12.0", "t_settle = 2.0")))
+    assert main(["feasibility", str(spec), "--causal", "0.5", "--json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)
+    assert row["causal"]["horizon"] == 0.5 and row["causal"]["prediction"] == "present"
+    assert row["causal"]["b"] == pytest.approx(0.0, abs=1e-9)  # 0.8 fits the rotors (feasibility)
+    assert row["causal"]["summary"].startswith("least error without foresight 0 rad or m (phi 0, theta 0, ")
+    assert main(["feasibility", str(spec), "--causal", "0.5", "--prediction", "linear"]) == 0
+    assert "prediction 'linear'" in capsys.readouterr().out
