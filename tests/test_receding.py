@@ -90,6 +90,8 @@ def test_bad_input_names_the_value_and_range(capsys):
         main(["feasibility", "campaigns/flight_all_rotors.toml", "--causal", "30"])
     assert e.value.code == 2
     assert "'30' is outside the valid range [0.05, 20] s" in capsys.readouterr().err
+    assert main(["feasibility", "campaigns/flight_all_rotors.toml", "--prediction", "linear"]) == 2
+    assert "--prediction linear needs --causal" in capsys.readouterr().err
 
 
 def test_cli_adds_the_causal_error_per_case(capsys, tmp_path):

@@ -390,8 +390,10 @@ def cmd_feasibility(args) -> int:
     """Print, per case of a campaign spec, whether exact tracking fits the rotors, and why not."""
     from ..campaign.spec import load_spec
 
+    if args.prediction is not None and args.causal is None:
+        raise ValueError(f"--prediction {args.prediction} needs --causal (it says how the causal plan predicts)")
     spec = load_spec(args.spec, profile=args.profile)
-    rows = campaign_rows(spec, lp_h=args.least_error, causal=args.causal, prediction=args.prediction)
+    rows = campaign_rows(spec, lp_h=args.least_error, causal=args.causal, prediction=args.prediction or "present")
     if args.json:
         print(json.dumps(rows, indent=1, default=float))
         return 0
@@ -441,7 +443,7 @@ def register(subparsers) -> None:
                         "disturbances and faults, predicts them over HORIZON s (default 2) and replans every "
                         "step (about 1-2 min per case where the rotors nearly suffice)")
     from .receding import PREDICTIONS
-    p.add_argument("--prediction", choices=PREDICTIONS, default="present",
+    p.add_argument("--prediction", choices=PREDICTIONS, default=None,
                    help="with --causal: the present held (default), extrapolated at its last rate, or the "
                         "true future (a check of the planner)")
     p.set_defaults(func=cmd_feasibility)
