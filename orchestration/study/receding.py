@@ -41,12 +41,13 @@ from plant_fmu.parameters import PlantParameters
 
 # scipy and least_error are imported where they are used: the CLI imports PREDICTIONS at start-up
 PREDICTIONS = ("present", "linear", "foresight")
+REG = 0.1  # 1, weight of the mean absolute error next to the largest in the plan's objective
 STEP_TIME_LIMIT = 300.0  # s, HiGHS gives up on one instant's plan after this (the instant then counts as
 # missed). A few plans of a run take 2-10 s; a limit near that would make the result depend on the load
 
 
 def plan_first_input(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndarray, x0: np.ndarray,
-                     errors: Sequence[int], *, reg: float = 0.1,
+                     errors: Sequence[int], *, reg: float = REG,
                      time_limit: float = STEP_TIME_LIMIT) -> Optional[np.ndarray]:
     """The first input of the plan over the horizon: min b + reg mean_j,e s_je over u_j in
     [lo_j, hi_j] (j = 0..H-1) for x_{j+1} = Ad_j x_j + Bd_j u_j from x_0 = x0, with |x_j[e]| <= b
@@ -88,7 +89,7 @@ def plan_first_input(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndar
 
 
 def receding_run(Ad: np.ndarray, Bd: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                 errors: Sequence[int], *, horizon: int, predict: str = "present", reg: float = 0.1,
+                 errors: Sequence[int], *, horizon: int, predict: str = "present", reg: float = REG,
                  time_limit: float = STEP_TIME_LIMIT) -> tuple[np.ndarray, int]:
     """The closed loop of the module docstring on x_{k+1} = Ad_k x_k + Bd_k (u_k - f_k), u_k in
     [lo_k, hi_k], from x_0 = 0: f (N-1, m) the nominal inputs, known at k for the present only (as
@@ -148,7 +149,7 @@ class RecedingError:
 
 
 def receding_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: float = 0.05,
-                   horizon: float = 2.0, predict: str = "present", reg: float = 0.1,
+                   horizon: float = 2.0, predict: str = "present", reg: float = REG,
                    limit: float = 0.3) -> RecedingError:
     """receding_run on the vehicle of least_error (plant parameters p, a rotor plant) on 0, h, ...,
     t_stop: the six tracking errors from exact tracking at t = 0."""
