@@ -31,7 +31,7 @@ from pythonfmu3 import Boolean, Dimension, Float64, Int32, String, Unit
 from pythonfmu3.enums import Fmi3Causality, Fmi3Initial, Fmi3Variability
 
 from .errors import _AFTER, INITIALIZATION, INSTANTIATED, _entry, _then, lifecycle_checks
-from .variables import Var, _make_setter, base_unit_exponents
+from .variables import _COERCE, Var, _make_setter, base_unit_exponents, prepared_table
 
 # The slave methods pythonfmu3 0.3.4 calls on an instance (PySlaveInstance.cpp), and their FMI call.
 ENTRY_POINTS = {
@@ -53,8 +53,6 @@ ME_ENTRY_POINTS = {
     "update_discrete_states": "fmi3UpdateDiscreteStates",
 }
 _CLASSES = {"Real": Float64, "Integer": Int32, "Boolean": Boolean, "String": String}
-_DEFAULTS = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
-_COERCE = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 TIME = "time"  # the independent variable FMI 3.0 requires
 
 
@@ -149,15 +147,8 @@ def register_variables3(slave, table: Optional[Iterable[Var]] = None, *,
     ``slave.VARIABLES``), in order, then the independent variable `time` (read through `time`).
     Getters and setters are those of the FMI 2.0 registration (fmi3Set* of an output, or of a
     fixed parameter after initialization, is refused the same way)."""
-    table = list(slave.VARIABLES if table is None else table)
-    seen = set()
+    table = prepared_table(slave, table)
     for var in table:
-        if var.name in seen:
-            raise ValueError(f"duplicate variable name {var.name!r}")
-        seen.add(var.name)
-        if not hasattr(slave, var.attr):
-            setattr(slave, var.attr,
-                    _DEFAULTS[var.type] if var.start is None else _COERCE[var.type](var.start))
         kwargs = dict(causality=Fmi3Causality[var.causality], variability=Fmi3Variability[var.variability],
                       description=var.description, getter=_getter(slave, var.attr))
         if var.initial is not None:

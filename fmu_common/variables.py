@@ -141,6 +141,22 @@ _DEFAULTS = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
 _COERCE = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 
 
+def prepared_table(slave, table: Optional[Iterable[Var]]) -> list[Var]:
+    """`table` (default ``slave.VARIABLES``) as a list, its names checked unique, with every
+    attribute the slave lacks created from ``var.start`` (or the type's zero), so the FMU can
+    always be described (FMI 2.0 and 3.0 registration alike)."""
+    table = list(slave.VARIABLES if table is None else table)
+    seen = set()
+    for var in table:
+        if var.name in seen:
+            raise ValueError(f"duplicate variable name {var.name!r}")
+        seen.add(var.name)
+        if not hasattr(slave, var.attr):
+            setattr(slave, var.attr,
+                    _DEFAULTS[var.type] if var.start is None else _COERCE[var.type](var.start))
+    return table
+
+
 def register_variables(slave, table: Optional[Iterable[Var]] = None, *,
                        on_input_set: Optional[Callable[[str], None]] = None) -> None:
     """Register every Var of `table` (default: ``slave.VARIABLES``) on a pythonfmu slave.
@@ -159,15 +175,7 @@ def register_variables(slave, table: Optional[Iterable[Var]] = None, *,
     from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Variability
 
     classes = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
-    table = list(slave.VARIABLES if table is None else table)
-    seen = set()
-    for var in table:
-        if var.name in seen:
-            raise ValueError(f"duplicate variable name {var.name!r}")
-        seen.add(var.name)
-        if not hasattr(slave, var.attr):
-            setattr(slave, var.attr,
-                    _DEFAULTS[var.type] if var.start is None else _COERCE[var.type](var.start))
+    for var in prepared_table(slave, table):
         kwargs = dict(
             causality=Fmi2Causality[var.causality],
             variability=Fmi2Variability[var.variability],

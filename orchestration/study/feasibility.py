@@ -381,7 +381,8 @@ def campaign_rows(spec, *, lp_h: Optional[float] = None, causal: Optional[float]
             rc = receding_error(plant_parameters(plant), t_stop=spec.t_stop, t_settle=spec.t_settle,
                                 horizon=causal, predict=prediction)
             row["causal"] = {"b": rc.b, "per_channel": rc.per_channel, "horizon": rc.horizon, "prediction": rc.predict,
-                             "t_exit": rc.t_exit, "missed": rc.missed, "summary": rc.summary()}
+                             "t_exit": rc.t_exit, "missed": rc.missed, "fallbacks": rc.fallbacks,
+                             "summary": rc.summary()}
         out.append(row)
     return out
 
@@ -444,6 +445,7 @@ def register(subparsers) -> None:
                         "step (about 1-2 min per case where the rotors nearly suffice)")
     from .receding import PREDICTIONS
     p.add_argument("--prediction", choices=PREDICTIONS, default=None,
-                   help="with --causal: the present held (default), extrapolated at its last rate, or the "
-                        "true future (a check of the planner)")
+                   help="with --causal: the present held (default), extrapolated at its last rate, forecast "
+                        "by a linear (autoregressive) model fitted to the last 4 s, or the true future (a check "
+                        "of the planner)")
     p.set_defaults(func=cmd_feasibility)

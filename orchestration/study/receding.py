@@ -13,6 +13,12 @@ the prediction.
 Predictions (`predict`):
 - "present": the nominal thrusts stay at their present values over the horizon;
 - "linear": they go on changing at their last interval's rate;
+- "learned": a linear predictor fitted to the past alone (`learned_prediction`): per rotor, an
+  autoregressive model of LEARN_ORDER lags of h and a constant, fitted by least squares to the
+  last LEARN_WINDOW s, run forward over the horizon. It knows nothing of the waveforms (a sum of
+  sinusoids is what such a model predicts exactly); where its forecast goes a whole rotor range
+  beyond the rotor's range, or there is not yet a window of past, the present is held on that
+  rotor (counted as a fallback);
 - "foresight": the true future (a check of the planner: with a long enough horizon it comes near
   least_error's b; docs/FLIGHT.md gives both).
 
@@ -26,7 +32,8 @@ only says that the error got that large, not how large it would get. A controlle
 that predicts the biases better than these predictions (a model of their waveform, say) can do
 better; one without exact state, with estimation lag or motor lag usually does worse. It is an estimate
 for controllers that know the present and predict it forward, not a bound on every causal
-controller.
+controller. "learned" is one such better predictor, fitted online from the past like the rest of
+this loop's knowledge.
 """
 from __future__ import annotations
 
@@ -40,8 +47,10 @@ import numpy as np
 from plant_fmu.parameters import PlantParameters
 
 # scipy and least_error are imported where they are used: the CLI imports PREDICTIONS at start-up
-PREDICTIONS = ("present", "linear", "foresight")
+PREDICTIONS = ("present", "linear", "learned", "foresight")
 REG = 0.1  # 1, weight of the mean absolute error next to the largest in the plan's objective
+LEARN_WINDOW = 4.0  # s, the past a "learned" prediction is fitted to (4 s: from 14 s on clear of the 10 s onsets)
+LEARN_ORDER = 16  # 1, its autoregressive lags (of h; 16 lags at 0.05 s span 0.8 s)
 STEP_TIME_LIMIT = 300.0  # s, HiGHS gives up on one instant's plan after this (the instant then counts as
 # missed). A few plans of a run take 2-10 s; a limit near that would make the result depend on the load
 
@@ -88,24 +97,66 @@ def plan_first_input(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndar
     return res.x[:m] if res.status == 0 else None
 
 
+def learned_prediction(past: np.ndarray, steps: int, order: int, lo: np.ndarray,
+                       hi: np.ndarray) -> tuple[np.ndarray, int]:
+    """Forecast of each column of past (W, m; the last row is the present) over steps instants from
+    the present on: x_k = sum_i a_i x_{k-i} (i = 1..order) + c fitted by least squares to the
+    column's past and run forward. A column whose forecast leaves [lo, hi] (m,) somewhere (or is
+    not finite) holds the present instead. Returns (forecast (steps, m), the number of columns
+    that fell back)."""
+    W, m = past.shape
+    if W < 2 * order + 2:
+        raise ValueError(f"past has {W} rows; the fit of {order} lags needs at least {2 * order + 2}")
+    out = np.tile(past[-1], (steps, 1))
+    fell = 0
+    for c in range(m):
+        y = past[:, c]
+        X = np.column_stack([y[order - i:W - i] for i in range(1, order + 1)] + [np.ones(W - order)])
+        a = np.linalg.lstsq(X, y[order:], rcond=None)[0]
+        buf = list(y[W - order:])  # the last `order` values, oldest first
+        with np.errstate(over="ignore", invalid="ignore"):  # a fit that grows is caught below
+            for j in range(1, steps):
+                v = float(np.dot(a[:order], buf[:-order - 1:-1])) + a[order]
+                buf = buf[1:] + [v]
+                out[j, c] = v
+        if not (np.isfinite(out[:, c]).all() and (out[:, c] >= lo[c]).all() and (out[:, c] <= hi[c]).all()):
+            out[:, c] = y[-1]
+            fell += 1
+    return out, fell
+
+
 def receding_run(Ad: np.ndarray, Bd: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                  errors: Sequence[int], *, horizon: int, predict: str = "present", reg: float = REG,
-                 time_limit: float = STEP_TIME_LIMIT) -> tuple[np.ndarray, int]:
+                 time_limit: float = STEP_TIME_LIMIT, window: int = 0,
+                 order: int = LEARN_ORDER) -> tuple[np.ndarray, int, int]:
     """The closed loop of the module docstring on x_{k+1} = Ad_k x_k + Bd_k (u_k - f_k), u_k in
     [lo_k, hi_k], from x_0 = 0: f (N-1, m) the nominal inputs, known at k for the present only (as
-    `predict` says beyond it), lo, hi (N-1, m) the input ranges (known). Returns (x (N, n), the
-    number of instants without a plan, where the input closest to f_k was held)."""
+    `predict` says beyond it), lo, hi (N-1, m) the input ranges (known); with "learned", window
+    and order: the past rows (f_{k-window..k}) the predictor is fitted to and its lags. Returns
+    (x (N, n), the number of instants without a plan, where the input closest to f_k was held, the
+    number of instants where a "learned" prediction fell back to the present on some rotor)."""
     if predict not in PREDICTIONS:
         raise ValueError(f"predict = {predict!r} is not one of {PREDICTIONS}")
     if not (isinstance(horizon, int) and horizon >= 1):
         raise ValueError(f"horizon = {horizon!r} is outside the valid range (integers >= 1)")
+    if predict == "learned" and not (isinstance(order, int) and order >= 1 and isinstance(window, int)
+                                     and window >= 2 * order + 1):
+        raise ValueError(f"window = {window!r}, order = {order!r}: a learned prediction needs integers "
+                         f"order >= 1 and window >= 2 order + 1")
     steps, n, _ = Bd.shape
     x = np.zeros((steps + 1, n))
-    missed = 0
+    missed = fallbacks = 0
     for k in range(steps):
         idx = np.arange(k, min(k + horizon, steps))
         if predict == "foresight":
             f_hat = f[idx]
+        elif predict == "learned":
+            if k >= window:
+                width = hi[k] - lo[k]  # a forecast a whole rotor range beyond the rotor's is not one
+                f_hat, fell = learned_prediction(f[k - window:k + 1], len(idx), order, lo[k] - width, hi[k] + width)
+            else:
+                f_hat, fell = np.tile(f[k], (len(idx), 1)), 1
+            fallbacks += fell > 0
         else:
             rate = f[k] - f[k - 1] if (predict == "linear" and k > 0) else 0.0
             f_hat = f[k] + np.outer(idx - k, rate)
@@ -116,7 +167,7 @@ def receding_run(Ad: np.ndarray, Bd: np.ndarray, f: np.ndarray, lo: np.ndarray, 
             u = np.zeros(Bd.shape[2])
         u = np.clip(u, lo[k] - f[k], hi[k] - f[k])  # the present is known, so this is the plan's own range
         x[k + 1] = Ad[k] @ x[k] + Bd[k] @ u
-    return x, missed
+    return x, missed, fallbacks
 
 
 @dataclass
@@ -124,7 +175,8 @@ class RecedingError:
     """b: the largest of the six tracking errors after t_settle [rad or m] of the receding-horizon
     loop; per_channel: each error's largest after t_settle (phi, theta, psi, z, x, y); t_exit: the
     first instant [s] an error passed limit (the linearisation's range), None if none did;
-    missed: instants without a plan; seconds: wall time."""
+    missed: instants without a plan; fallbacks: instants where a "learned" prediction held the
+    present on some rotor; learn: its (window [s], order); seconds: wall time."""
 
     b: float
     per_channel: tuple[float, ...]
@@ -134,13 +186,17 @@ class RecedingError:
     limit: float
     t_exit: Optional[float]
     missed: int
+    fallbacks: int
+    learn: tuple[float, int]
     seconds: float
 
     def summary(self) -> str:
         what = ("receding-horizon error with the true future (a check of the planner)" if self.predict == "foresight"
                 else "least error without foresight")
         how = f"receding horizon {self.horizon:g} s, prediction '{self.predict}', h {self.h:g} s" + (
-            f"; {self.missed} instants without a plan" if self.missed else "")
+            f"; {self.missed} instant{'s' * (self.missed != 1)} without a plan" if self.missed else "") + (
+            f"; fitted to the last {self.learn[0]:g} s, {self.learn[1]} lags, the present held at {self.fallbacks} "
+            f"instants" if self.predict == "learned" else "")
         if self.t_exit is not None:
             return (f"{what}: an error passes {self.limit:g} (rad, m) at t = {self.t_exit:.2f} s, where the "
                     f"linearisation stops holding ({how})")
@@ -161,10 +217,12 @@ def receding_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: flo
 
     start = time.perf_counter()
     t, feas, Ad, Bd = linearised_vehicle(p, t_stop, h)
-    x, missed = receding_run(Ad, Bd, feas.f[:-1], feas.lo[:-1], feas.hi[:-1], range(6),
-                             horizon=int(round(horizon / h)), predict=predict, reg=reg)
+    x, missed, fallbacks = receding_run(Ad, Bd, feas.f[:-1], feas.lo[:-1], feas.hi[:-1], range(6),
+                                        horizon=int(round(horizon / h)), predict=predict, reg=reg,
+                                        window=int(round(LEARN_WINDOW / h)), order=LEARN_ORDER)
     e = np.abs(x[:, :6])
     after = e[t >= t_settle].max(axis=0)
     out = np.flatnonzero(e.max(axis=1) > limit)
     return RecedingError(float(after.max()), tuple(float(v) for v in after), predict, horizon, h, limit,
-                         float(t[out[0]]) if out.size else None, missed, time.perf_counter() - start)
+                         float(t[out[0]]) if out.size else None, missed, fallbacks, (LEARN_WINDOW, LEARN_ORDER),
+                         time.perf_counter() - start)
