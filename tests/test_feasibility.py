@@ -125,6 +125,26 @@ def test_cli_prints_a_verdict_per_case(capsys):
     assert main(["feasibility", "campaigns/rho_severity.toml"]) == 2  # the paper's channel plant
 
 
+def test_cli_writes_each_case_as_it_is_done_and_keeps_them_on_ctrl_c(capsys, monkeypatch):
+    # with --least-error and --causal a case takes minutes: each is printed and logged when done,
+    # so a Ctrl-C in the third case leaves the first two on stdout
+    real, calls = F.check_start_values, []
+
+    def interrupted_third(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(F, "check_start_values", interrupted_third)
+    assert main(["feasibility", "campaigns/flight_rotor_loss.toml"]) == 130
+    out, err = capsys.readouterr()
+    assert "rho_r_1 = 1.0: feasible yes" in out and "rho_r_1 = 0.9: feasible yes" in out
+    assert "rho_r_1 = 0.8" not in out
+    assert "feasibility: case 1/8 (rho_r_1 = 1.0) in " in err and "case 2/8 (rho_r_1 = 0.9)" in err
+    assert "interrupted" in err
+
+
 def test_a_roll_bias_beyond_the_rotors_is_infeasible_in_roll_with_its_forced_error():
     p = F.plant_parameters(_vehicle())
     T = _hover_thrust(p)

@@ -31,9 +31,12 @@ instant, a transient no vehicle follows exactly, not a standing demand.
 from __future__ import annotations
 
 import json
+import logging
 import math
+import sys
+import time
 from dataclasses import dataclass, field
-from typing import Mapping, Optional
+from typing import Iterator, Mapping, Optional
 
 import numpy as np
 
@@ -42,6 +45,8 @@ from fmu_common.accel import python_function
 from fmu_common.tables import replace_flat
 from plant_fmu import kernels as K
 from plant_fmu.parameters import N_ROTORS, PlantParameters
+
+log = logging.getLogger(__name__)
 
 _bias = python_function(K.bias)
 _disturbance = python_function(K.disturbance)
@@ -347,8 +352,9 @@ def check_start_values(plant: Mapping[str, object], *, t_stop: float, h: float, 
 
 # ----------------------------------------------------------------------------- campaigns, CLI
 def campaign_rows(spec, *, lp_h: Optional[float] = None, causal: Optional[float] = None,
-                  prediction: str = "present") -> list[dict]:
-    """Per case of a campaign spec (orchestration.campaign.spec.CampaignSpec): its axes, feasible
+                  prediction: str = "present") -> Iterator[dict]:
+    """Per case of a campaign spec (orchestration.campaign.spec.CampaignSpec), as each is done
+    (with --least-error and --causal a case takes minutes; each is logged with its time): its axes, feasible
     yes/no, the first instant that does not fit (channel, shortfall) and the least error forced,
     on the campaign's grid; the verdict counts the instants from t_settle on (the window its
     convergence is judged on), the first instant reported is the first of the whole run. With
@@ -358,8 +364,9 @@ def campaign_rows(spec, *, lp_h: Optional[float] = None, causal: Optional[float]
     from .least_error import least_error
     from .receding import receding_error
 
-    out = []
-    for case in spec.cases():
+    cases = spec.cases()
+    for i, case in enumerate(cases, 1):
+        start = time.perf_counter()
         plant = {"form": "channel", **case.plant}  # the Scenario's default form (scenario.PLANT_FORM)
         r = check_start_values(plant, t_stop=spec.t_stop, h=spec.h)
         whole = r.first()
@@ -383,8 +390,9 @@ def campaign_rows(spec, *, lp_h: Optional[float] = None, causal: Optional[float]
             row["causal"] = {"b": rc.b, "per_channel": rc.per_channel, "horizon": rc.horizon, "prediction": rc.predict,
                              "t_exit": rc.t_exit, "missed": rc.missed, "fallbacks": rc.fallbacks,
                              "summary": rc.summary()}
-        out.append(row)
-    return out
+        log.info("feasibility: case %d/%d (%s) in %.1f s", i, len(cases),
+                 ", ".join(f"{k} = {v}" for k, v in case.axes.items()), time.perf_counter() - start)
+        yield row
 
 
 def cmd_feasibility(args) -> int:
@@ -395,12 +403,12 @@ def cmd_feasibility(args) -> int:
         raise ValueError(f"--prediction {args.prediction} needs --causal (it says how the causal plan predicts)")
     spec = load_spec(args.spec, profile=args.profile)
     rows = campaign_rows(spec, lp_h=args.least_error, causal=args.causal, prediction=args.prediction or "present")
-    if args.json:
-        print(json.dumps(rows, indent=1, default=float))
+    if args.json:  # one document: written when every case is done
+        print(json.dumps(list(rows), indent=1, default=float))
         return 0
     print(f"campaign {spec.name}: necessary condition for exact tracking (a lower bound on the demand; "
-          f"'yes' promises nothing)")
-    for row in rows:
+          f"'yes' promises nothing)", flush=True)
+    for row in rows:  # each case as it is done, so an interrupted run keeps the cases it finished
         axes = ", ".join(f"{k} = {row[k]}" for k in (ax.name for ax in spec.axes))
         forced = {k: v for k, v in row["least_error"].items() if v > 0}
         forced_s = ", ".join(f"{k} >= {v:.3g} {'m' if k == 'thrust' else 'rad'}" for k, v in forced.items())
@@ -415,6 +423,7 @@ def cmd_feasibility(args) -> int:
             print(f"    {row['lp']['summary']}")
         if "causal" in row:
             print(f"    {row['causal']['summary']}")
+        sys.stdout.flush()
     return 0
 
 
