@@ -390,9 +390,13 @@ def campaign_rows(spec, *, lp_h: Optional[float] = None, causal: Optional[float]
             row["causal"] = {"b": rc.b, "per_channel": rc.per_channel, "horizon": rc.horizon, "prediction": rc.predict,
                              "t_exit": rc.t_exit, "missed": rc.missed, "fallbacks": rc.fallbacks,
                              "summary": rc.summary()}
-        log.info("feasibility: case %d/%d (%s) in %.1f s", i, len(cases),
-                 ", ".join(f"{k} = {v}" for k, v in case.axes.items()), time.perf_counter() - start)
+        log.info("feasibility: case %d/%d (%s) in %.1f s", i, len(cases), _axes_text(case.axes),
+                 time.perf_counter() - start)
         yield row
+
+
+def _axes_text(axes: Mapping[str, object]) -> str:
+    return ", ".join(f"{k} = {v}" for k, v in axes.items())
 
 
 def cmd_feasibility(args) -> int:
@@ -409,7 +413,7 @@ def cmd_feasibility(args) -> int:
     print(f"campaign {spec.name}: necessary condition for exact tracking (a lower bound on the demand; "
           f"'yes' promises nothing)", flush=True)
     for row in rows:  # each case as it is done, so an interrupted run keeps the cases it finished
-        axes = ", ".join(f"{k} = {row[k]}" for k in (ax.name for ax in spec.axes))
+        axes = _axes_text({ax.name: row[ax.name] for ax in spec.axes})
         forced = {k: v for k, v in row["least_error"].items() if v > 0}
         forced_s = ", ".join(f"{k} >= {v:.3g} {'m' if k == 'thrust' else 'rad'}" for k, v in forced.items())
         if row["feasible"]:
