@@ -24,7 +24,7 @@ import pytest
 
 from orchestration.campaign import case as case_mod
 from orchestration.campaign.ledger import FRAGMENTS, Ledger, LedgerBusy, read_rows, repair
-from orchestration.campaign.report import summarise
+from orchestration.campaign.report import outcome_legend, summarise
 from orchestration.campaign.runner import (RESULTS, CampaignError, read_results, resume_key, run_campaign,
                                            run_case)
 from orchestration.campaign.spec import METRICS, SpecError, check_against_fmus, load_spec, parse_spec
@@ -127,6 +127,22 @@ def test_profile_override_is_the_spec_with_that_profile():
     assert parse_spec(SPEC.format(t_stop=0.3, rho="[1.0]"), profile="flight").name == "flight_small"
     with pytest.raises(SpecError, match=r"--profile 'nope' is not one of \('paper', 'flight'"):
         parse_spec(text, profile="nope")
+
+
+def test_summary_says_what_each_outcome_means_with_the_profiles_bands(tmp_path):
+    # summary.md's legend: the bands case.py judges by (the paper's for the paper profile, issue
+    # 8's six for the rotor profiles) and what "bounded" allows, so a case far off reads as such
+    paper = outcome_legend(_spec(tmp_path))
+    assert paper.startswith("Outcomes: converged = every error after t_settle = 0.2 s within its band "
+                            "(psi 0.05 rad, z 0.1 m, x 0.1 m, y 0.1 m); bounded = ran to the end inside")
+    flight = outcome_legend(parse_spec(SPEC.format(t_stop=0.3, rho="[1.0]"), profile="flight"))
+    assert "(phi 0.05 rad, theta 0.05 rad, psi 0.05 rad, z 0.05 m, x 0.05 m, y 0.05 m)" in flight
+    assert "however far" in flight and "position within 100 m" in flight
+    # the committed summaries carry it (rewritten from their results.csv, nothing else changed)
+    committed = Path(__file__).resolve().parents[1] / "docs/evidence/campaigns"
+    for name, legend in (("flight_all_rotors", flight), ("bias_amplitude", paper)):
+        text = (committed / name / "summary.md").read_text()
+        assert legend.replace("0.2 s", "12 s") in text.splitlines()
 
 
 def test_metrics_are_the_keys_of_channel_metrics():

@@ -21,6 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
 from ..study.results import atomic_path, savefig_atomic, write_text_atomic
+from .case import BANDS, FLIGHT_BANDS
 from .spec import CampaignSpec
 
 OUTCOME_COLOURS = {"converged": "#2ca02c", "bounded": "#dbb40c", "diverged": "#d62728",
@@ -172,6 +173,18 @@ def plot_tradeoff(spec: CampaignSpec, rows) -> Figure:
     return fig
 
 
+def outcome_legend(spec: CampaignSpec) -> str:
+    """What each outcome means for this campaign (orchestration.campaign.case): its bands and the
+    scenario's limits (orchestration.study.scenario.LIMITS)."""
+    bands = BANDS if spec.profile == "paper" else FLIGHT_BANDS
+    within = ", ".join(f"{c} {b:g} {'m' if c in POS else 'rad'}" for c, b in bands.items())
+    return (f"Outcomes: converged = every error after t_settle = {spec.t_settle:g} s within its band ({within}); "
+            "bounded = ran to the end inside the scenario's limits (|phi|, |theta| < pi/2, |psi| < pi, position "
+            "within 100 m, rates under 1e3) but outside a band, however far (results.csv has every channel's error); "
+            "diverged = a limit crossed (time and channel in results.csv); fmu_error = an FMU refused or failed; "
+            "failed = no result (the worker crashed or the case raised).")
+
+
 def summarise(spec: CampaignSpec, rows, out_dir, *, dpi: int = 150) -> dict[str, Any]:
     """Write results.csv, summary.md and the three figures; returns what it wrote and found."""
     out = Path(out_dir)
@@ -185,7 +198,7 @@ def summarise(spec: CampaignSpec, rows, out_dir, *, dpi: int = 150) -> dict[str,
     counts = {o: sum(r["outcome"] == o for r in rows) for o in OUTCOME_COLOURS}
     lines = [f"# Campaign {spec.name}", "",
              f"{len(rows)} cases, {spec.t_stop:g} s at h = {spec.h * 1e3:g} ms; outcomes: "
-             + ", ".join(f"{k} {v}" for k, v in counts.items() if v), "",
+             + ", ".join(f"{k} {v}" for k, v in counts.items() if v), "", outcome_legend(spec), "",
              "## Where the controller stops coping", "",
              f"| line | first {axes[0]} that does not converge | outcome | {axes[0]} per outcome |",
              "|---|---|---|---|"]
