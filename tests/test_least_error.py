@@ -35,15 +35,15 @@ def test_lp_finds_the_hand_optimum_of_a_forced_run():
     run = (t[:-1] >= 2.0) & (t[:-1] < 2.0 + D)
     lo = np.full((len(t) - 1, 1), -10.0)
     hi = np.where(run, -sigma, 10.0)[:, None]
-    status, b, x, _ = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), (0,), np.inf)
+    status, b, x, _, _ = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), (0,), np.inf)
     assert status == "ok"
     assert b == pytest.approx(sigma * D ** 2 / 16, rel=0.02)
     assert np.abs(x[:, 0]).max() <= b * (1 + 1e-6)
     # watched only after the run: the plan recovers in between, nothing is forced
-    status, b, _, _ = L.min_max_lp(Ad, Bd, lo, hi, t >= 5.0, (0,), np.inf)
+    status, b, _, _, _ = L.min_max_lp(Ad, Bd, lo, hi, t >= 5.0, (0,), np.inf)
     assert status == "ok" and b == pytest.approx(0.0, abs=1e-9)
     # a limit below what the run forces at every instant: no plan
-    status, b, _, _ = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), (0,), 0.5 * sigma * D ** 2 / 16)
+    status, b, _, _, _ = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), (0,), 0.5 * sigma * D ** 2 / 16)
     assert status == "infeasible" and b is None
 
 
@@ -80,6 +80,39 @@ def test_solver_time_limit_is_reported_not_hidden():
     r = L.least_error(F.plant_parameters(plant), t_stop=20.0, t_settle=12.0, time_limit=1e-3)
     assert r.status == "solver failed" and r.b is None
     assert r.summary().startswith("LP solver failed: ") and "time limit" in r.summary().lower()
+
+
+def test_where_the_simplex_gives_no_answer_the_interior_point_method_decides(monkeypatch):
+    # one rotor at 0.4: exact tracking forces a yaw error >= 1.8 rad (feasibility), so no plan
+    # keeps every error within 0.3. HiGHS's dual simplex stopped there with "Not Set" (scipy
+    # 1.16; docs/evidence/campaigns/flight_rotor_loss/feasibility.txt before solve_lp), and the
+    # interior-point method says so
+    plant = F.plant_parameters(_flight(rho_r_1=0.4, rho_r_2=1.0, rho_r_3=1.0, rho_r_4=1.0))
+    r = L.least_error(plant, t_stop=20.0, t_settle=12.0)
+    assert r.status == "leaves the linear region"
+    # the fallback itself: the simplex made to fail on the forced run of the first test, where
+    # it gave b; the interior-point method gives the same b
+    t = np.arange(0.0, 6.0 + 1e-9, 0.05)
+    Ad, Bd = _double_integrator(0.05, t)
+    lo = np.full((len(t) - 1, 1), -10.0)
+    hi = np.where((t[:-1] >= 2.0) & (t[:-1] < 4.0), -0.1, 10.0)[:, None]
+    status, b, _, _, by_ipm = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), (0,), np.inf)
+    assert status == "ok" and not by_ipm
+    linprog = L.linprog
+
+    def simplex_fails(c, *, method, **kw):
+        res = linprog(c, method=method, **kw)
+        if method == "highs":
+            res.status, res.message = 4, "(HiGHS Status 0: Not Set)"
+        return res
+    monkeypatch.setattr(L, "linprog", simplex_fails)
+    status, b_ipm, _, msg, by_ipm = L.min_max_lp(Ad, Bd, lo, hi, np.ones(len(t), bool), (0,), np.inf)
+    assert status == "ok" and by_ipm and b_ipm == pytest.approx(b, rel=1e-6)
+    assert msg.startswith("interior point: ") and msg.endswith("(after the dual simplex: (HiGHS Status 0: Not Set))")
+    r = L.least_error(plant, t_stop=20.0, t_settle=12.0)
+    assert r.interior_point and r.summary() == ("no plan keeps every error within 0.3 (rad, m) at all instants "
+                                                "(linearised LP; by the interior-point method, the dual simplex "
+                                                "gave no answer)")
 
 
 def test_bad_input_names_the_value_and_range(capsys, tmp_path):

@@ -12,6 +12,7 @@ import pytest
 
 from orchestration.cli import main
 from orchestration.study import feasibility as F
+from orchestration.study import least_error as L
 from orchestration.study import profiles
 from orchestration.study import receding as R
 
@@ -41,16 +42,52 @@ def test_the_present_alone_lets_the_run_push_the_error_by_hand():
     # adds (SIGMA D)^2/(2 U_MAX); with foresight it enters the run at -SIGMA D^2/16 moving up and
     # stays within SIGMA D^2/16 (test_least_error's hand optimum), 8 times less
     Ad, Bd, f, lo, hi = _forced_run()
-    x, missed, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=60, predict="present")
+    x, missed, _, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=60, predict="present")
     assert missed == 0
     by_hand = SIGMA * D ** 2 / 2 + (SIGMA * D) ** 2 / (2 * U_MAX)
     assert np.abs(x[:, 0]).max() == pytest.approx(by_hand, rel=0.05)  # forward Euler at 0.05 s: +1.5 %
     assert np.abs(x[_index(2.0), 0]) < 1e-9  # nothing moves before the run: the plan did not know
-    x, _, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=60, predict="foresight")
+    x, _, _, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=60, predict="foresight")
     assert np.abs(x[:, 0]).max() == pytest.approx(SIGMA * D ** 2 / 16, rel=0.1)
     # a horizon shorter than the run sees too little of it, even with foresight
-    x, _, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=20, predict="foresight")
+    x, _, _, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=20, predict="foresight")
     assert np.abs(x[:, 0]).max() > 3 * SIGMA * D ** 2 / 16
+
+
+def test_at_rest_with_a_prediction_the_inputs_meet_the_plan_is_zero_without_the_lp(monkeypatch):
+    # before the run (2 s) the present, f = 0, fits the inputs' range: the loop takes u = 0 there
+    # without the LP, and the LP would have given exactly that at each of those 40 instants
+    Ad, Bd, f, lo, hi = _forced_run()
+    before = _index(2.0)
+    for k in range(before):
+        u, by_ipm = R.plan_first_input(Ad[k:k + 60], Bd[k:k + 60], lo[k:k + 60] - f[k], hi[k:k + 60] - f[k],
+                                       np.zeros(2), (0,))
+        assert u.tolist() == [0.0] and not by_ipm
+    states = []
+    lp = R.plan_first_input
+    monkeypatch.setattr(R, "plan_first_input", lambda *a, **kw: states.append(a[4].copy()) or lp(*a, **kw))
+    x, _, _, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=60, predict="present")
+    assert len(states) == len(f) - before and not x[:before + 1].any()
+    assert not states[0].any() and all(s.any() for s in states[1:])  # the run's first instant is at rest
+
+
+def test_plans_the_simplex_gives_no_answer_to_come_from_the_interior_point_method(monkeypatch):
+    # least_error.solve_lp: the dual simplex made to fail at every instant, the interior-point
+    # method plans each one instead, counted, to the same loop
+    Ad, Bd, f, lo, hi = _forced_run()
+    x, missed, _, by_ipm = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=60, predict="present")
+    assert missed == 0 and by_ipm == 0
+    linprog = L.linprog
+
+    def simplex_fails(c, *, method, **kw):
+        res = linprog(c, method=method, **kw)
+        if method == "highs":
+            res.status = 4
+        return res
+    monkeypatch.setattr(L, "linprog", simplex_fails)
+    x_ipm, missed, _, by_ipm = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=60, predict="present")
+    assert missed == 0 and by_ipm == len(f) - _index(2.0)  # every instant from the run's start on
+    assert np.abs(x_ipm[:, 0]).max() == pytest.approx(np.abs(x[:, 0]).max(), rel=1e-4)
 
 
 def test_the_learned_prediction_forecasts_sinusoids_and_keeps_to_its_range():
@@ -86,7 +123,7 @@ def test_a_learned_prediction_of_a_periodic_shortfall_does_what_foresight_does()
     lo, hi = np.full((steps, 1), -U_MAX), np.full((steps, 1), U_MAX)
     err = {}
     for predict in ("present", "learned", "foresight"):
-        x, missed, fell = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=40, predict=predict, window=10, order=2)
+        x, missed, fell, _ = R.receding_run(Ad, Bd, f, lo, hi, (0,), horizon=40, predict=predict, window=10, order=2)
         assert missed == 0
         err[predict] = np.abs(x[t >= 6.0, 0]).max()
         if predict == "learned":

@@ -383,12 +383,14 @@ def campaign_rows(spec, *, lp_h: Optional[float] = None, causal: Optional[float]
         row["summary"] = r.summary()
         if lp_h is not None:
             lp = least_error(plant_parameters(plant), t_stop=spec.t_stop, t_settle=spec.t_settle, h=lp_h)
-            row["lp"] = {"status": lp.status, "b": lp.b, "h": lp.h, "summary": lp.summary()}
+            row["lp"] = {"status": lp.status, "b": lp.b, "h": lp.h, "interior_point": lp.interior_point,
+                         "summary": lp.summary()}
         if causal is not None:
             rc = receding_error(plant_parameters(plant), t_stop=spec.t_stop, t_settle=spec.t_settle,
                                 horizon=causal, predict=prediction)
             row["causal"] = {"b": rc.b, "per_channel": rc.per_channel, "horizon": rc.horizon, "prediction": rc.predict,
                              "t_exit": rc.t_exit, "missed": rc.missed, "fallbacks": rc.fallbacks,
+                             "interior_point": rc.interior_point,
                              "summary": rc.summary()}
         log.info("feasibility: case %d/%d (%s) in %.1f s", i, len(cases), _axes_text(case.axes),
                  time.perf_counter() - start)
@@ -449,13 +451,15 @@ def register(subparsers) -> None:
     p.add_argument("--least-error", type=step, nargs="?", const=0.05, default=None, metavar="H",
                    help="also the least error any controller could reach with foresight, after t_settle: a "
                         "linear program on the plant linearised about exact tracking, inputs held for H s "
-                        "(default 0.05; 10-40 s per case where the rotors nearly suffice; each LP stops after 120 s)")
+                        "(default 0.05; 10-40 s per case where the rotors nearly suffice; the simplex stops after 120 s, "
+                        "and where it gives no answer HiGHS's interior-point method decides)")
     horizon = _ranged(float, "a number", lambda v: 0.05 <= v <= 20, "[0.05, 20] s")
     p.add_argument("--causal", type=horizon, nargs="?", const=2.0, default=None, metavar="HORIZON",
                    help="also the least error without foresight, after t_settle: a receding-horizon plan on the "
                         "same linearised vehicle (h 0.05 s) that knows the state and the present biases, "
                         "disturbances and faults, predicts them over HORIZON s (default 2) and replans every "
-                        "step (about 1-2 min per case where the rotors nearly suffice)")
+                        "step (about 1-2 min per case where the rotors nearly suffice, under a second where exact "
+                        "tracking fits)")
     from .receding import PREDICTIONS
     p.add_argument("--prediction", choices=PREDICTIONS, default=None,
                    help="with --causal: the present held (default), extrapolated at its last rate, forecast "

@@ -56,8 +56,10 @@ TIME_LIMIT = 120.0  # s, HiGHS gives up after this (cases far outside the rotors
 class LeastError:
     """Outcome of the LP. status: 'ok', 'leaves the linear region' (no plan keeps every angle and
     position error within `limit` at all instants) or 'solver failed'; b: the least largest error
-    after t_settle [rad or m], one bound for all six errors (None unless ok); seconds: solve time.
-    (Which error forces b is not computed: the LP has no reason to keep the others below it.)"""
+    after t_settle [rad or m], one bound for all six errors (None unless ok); seconds: solve time;
+    interior_point: the dual simplex gave no answer and the interior-point method decided
+    (solve_lp). (Which error forces b is not computed: the LP has no reason to keep the others
+    below it.)"""
 
     status: str
     b: Optional[float]
@@ -65,12 +67,14 @@ class LeastError:
     h: float
     seconds: float
     message: str = ""
+    interior_point: bool = False
 
     def summary(self) -> str:
+        how = "; by the interior-point method, the dual simplex gave no answer" if self.interior_point else ""
         if self.status == "ok":
-            return f"least error with foresight {self.b:.3g} rad or m (linearised LP, h {self.h:g} s)"
+            return f"least error with foresight {self.b:.3g} rad or m (linearised LP, h {self.h:g} s{how})"
         if self.status == "leaves the linear region":
-            return f"no plan keeps every error within {self.limit:g} (rad, m) at all instants (linearised LP)"
+            return f"no plan keeps every error within {self.limit:g} (rad, m) at all instants (linearised LP{how})"
         return f"LP solver failed: {self.message}"
 
 
@@ -92,12 +96,12 @@ def dynamics_equalities(Ad: np.ndarray, Bd: np.ndarray, iu: int, ix: int, nv: in
 
 def min_max_lp(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndarray, watch: np.ndarray,
                errors: Sequence[int], limit: float, *, time_limit: float = TIME_LIMIT
-               ) -> tuple[str, Optional[float], Optional[np.ndarray], str]:
+               ) -> tuple[str, Optional[float], Optional[np.ndarray], str, bool]:
     """min b over inputs u_k in [lo_k, hi_k] and a free initial state, for x_{k+1} = Ad_k x_k +
     Bd_k u_k (k = 0..N-2), subject to |x_k[j]| <= b for j in errors where watch[k], and
     |x_k[j]| <= limit at every k. Ad: (N-1, n, n); Bd: (N-1, n, m); lo, hi: (N-1, m); watch: (N,)
-    bool. HiGHS stops after time_limit [s]. Returns (status: 'ok', 'infeasible' or 'failed', b,
-    x (N, n) or None, solver message)."""
+    bool. HiGHS stops after time_limit [s] (solve_lp). Returns (status: 'ok', 'infeasible' or
+    'failed', b, x (N, n) or None, solver message, whether the interior-point method decided)."""
     steps, n, m = Bd.shape
     N = steps + 1
     iu, ix = 0, steps * m
@@ -121,13 +125,30 @@ def min_max_lp(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndarray, w
                         np.column_stack([x_lo.ravel(), x_hi.ravel()]), [[0.0, np.inf]]])
     c = np.zeros(nv)
     c[ib] = 1.0
-    res = linprog(c, A_ub=A_ub, b_ub=np.zeros(A_ub.shape[0]), A_eq=A_eq, b_eq=np.zeros(A_eq.shape[0]),
-                  bounds=bounds, method="highs", options={"time_limit": time_limit})
+    res, by_ipm = solve_lp(c, A_ub, A_eq, bounds, time_limit)
     if res.status == 0:
-        return "ok", max(float(res.x[ib]), 0.0), res.x[ix:ib].reshape(N, n), res.message
+        return "ok", max(float(res.x[ib]), 0.0), res.x[ix:ib].reshape(N, n), res.message, by_ipm
     if res.status == 2:
-        return "infeasible", None, None, res.message
-    return "failed", None, None, res.message
+        return "infeasible", None, None, res.message, by_ipm
+    return "failed", None, None, res.message, by_ipm
+
+
+def solve_lp(c: np.ndarray, A_ub, A_eq, bounds: np.ndarray, time_limit: float):
+    """min c x subject to A_ub x <= 0, A_eq x = 0 and bounds, by HiGHS: its default (dual simplex)
+    first and, where that gives no answer, its interior-point method. On cases far outside the
+    rotors' range the simplex can stop without a status ('Not Set') or run into time_limit, and
+    the interior-point method decides them in about a second (docs/FLIGHT.md). Each stops after
+    time_limit [s]. Returns (scipy's result, True where the interior-point method gave it; its
+    message then names both)."""
+    kw = dict(A_ub=A_ub, b_ub=np.zeros(A_ub.shape[0]), A_eq=A_eq, b_eq=np.zeros(A_eq.shape[0]), bounds=bounds,
+              options={"time_limit": time_limit})
+    res = linprog(c, method="highs", **kw)
+    if res.status in (0, 2):  # optimal, or infeasible
+        return res, False
+    first = res.message
+    res = linprog(c, method="highs-ipm", **kw)
+    res.message = f"interior point: {res.message} (after the dual simplex: {first})"
+    return res, True
 
 
 def reference_state(p: PlantParameters, t: np.ndarray) -> np.ndarray:
@@ -203,12 +224,8 @@ def least_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: float 
                  ("time_limit", time_limit, time_limit > 0, "(0, inf] s"))
     t, feas, Ad, Bd = linearised_vehicle(p, t_stop, h)
     start = time.perf_counter()
-    status, b, _, msg = min_max_lp(Ad, Bd, (feas.lo - feas.f)[:-1], (feas.hi - feas.f)[:-1], t >= t_settle,
-                                   range(6), limit, time_limit=time_limit)  # the six tracking errors
-    seconds = time.perf_counter() - start
-    if status == "ok":
-        return LeastError("ok", b, limit, h, seconds, msg)
-    if status == "infeasible":
-        return LeastError("leaves the linear region", None, limit, h, seconds, msg)
-    return LeastError("solver failed", None, limit, h, seconds, msg)
+    status, b, _, msg, by_ipm = min_max_lp(Ad, Bd, (feas.lo - feas.f)[:-1], (feas.hi - feas.f)[:-1],
+                                           t >= t_settle, range(6), limit, time_limit=time_limit)  # the six errors
+    verdict = {"ok": "ok", "infeasible": "leaves the linear region"}.get(status, "solver failed")
+    return LeastError(verdict, b, limit, h, time.perf_counter() - start, msg, by_ipm)
 

@@ -57,15 +57,15 @@ STEP_TIME_LIMIT = 300.0  # s, HiGHS gives up on one instant's plan after this (t
 
 def plan_first_input(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndarray, x0: np.ndarray,
                      errors: Sequence[int], *, reg: float = REG,
-                     time_limit: float = STEP_TIME_LIMIT) -> Optional[np.ndarray]:
+                     time_limit: float = STEP_TIME_LIMIT) -> tuple[Optional[np.ndarray], bool]:
     """The first input of the plan over the horizon: min b + reg mean_j,e s_je over u_j in
     [lo_j, hi_j] (j = 0..H-1) for x_{j+1} = Ad_j x_j + Bd_j u_j from x_0 = x0, with |x_j[e]| <= b
     and |x_j[e]| <= s_je for j = 1..H and e in errors. Ad: (H, n, n); Bd: (H, n, m); lo, hi:
-    (H, m). None if the solver (HiGHS, stopped after time_limit s) gives no plan."""
+    (H, m). Returns (that input, None if the solver gives no plan; whether HiGHS's interior-point
+    method gave it: least_error.solve_lp, stopped after time_limit s)."""
     import scipy.sparse as sp
-    from scipy.optimize import linprog
 
-    from .least_error import dynamics_equalities
+    from .least_error import dynamics_equalities, solve_lp
 
     H, n, m = Bd.shape
     ne = len(errors)
@@ -92,9 +92,8 @@ def plan_first_input(Ad: np.ndarray, Bd: np.ndarray, lo: np.ndarray, hi: np.ndar
     cost = np.zeros(nv)
     cost[i_s:ib] = reg / (H * ne)
     cost[ib] = 1.0
-    res = linprog(cost, A_ub=A_ub, b_ub=np.zeros(A_ub.shape[0]), A_eq=A_eq, b_eq=np.zeros(H * n),
-                  bounds=bounds, method="highs", options={"time_limit": time_limit})
-    return res.x[:m] if res.status == 0 else None
+    res, by_ipm = solve_lp(cost, A_ub, A_eq, bounds, time_limit)
+    return (res.x[:m] if res.status == 0 else None), by_ipm
 
 
 def learned_prediction(past: np.ndarray, steps: int, order: int, lo: np.ndarray,
@@ -128,13 +127,14 @@ def learned_prediction(past: np.ndarray, steps: int, order: int, lo: np.ndarray,
 def receding_run(Ad: np.ndarray, Bd: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                  errors: Sequence[int], *, horizon: int, predict: str = "present", reg: float = REG,
                  time_limit: float = STEP_TIME_LIMIT, window: int = 0,
-                 order: int = LEARN_ORDER) -> tuple[np.ndarray, int, int]:
+                 order: int = LEARN_ORDER) -> tuple[np.ndarray, int, int, int]:
     """The closed loop of the module docstring on x_{k+1} = Ad_k x_k + Bd_k (u_k - f_k), u_k in
     [lo_k, hi_k], from x_0 = 0: f (N-1, m) the nominal inputs, known at k for the present only (as
     `predict` says beyond it), lo, hi (N-1, m) the input ranges (known); with "learned", window
     and order: the past rows (f_{k-window..k}) the predictor is fitted to and its lags. Returns
     (x (N, n), the number of instants without a plan, where the input closest to f_k was held, the
-    number of instants where a "learned" prediction fell back to the present on some rotor)."""
+    number of instants where a "learned" prediction fell back to the present on some rotor, the
+    number of plans the interior-point method gave where the dual simplex gave none)."""
     if predict not in PREDICTIONS:
         raise ValueError(f"predict = {predict!r} is not one of {PREDICTIONS}")
     if not (isinstance(horizon, int) and horizon >= 1):
@@ -145,7 +145,7 @@ def receding_run(Ad: np.ndarray, Bd: np.ndarray, f: np.ndarray, lo: np.ndarray, 
                          f"order >= 1 and window >= 2 order + 1")
     steps, n, _ = Bd.shape
     x = np.zeros((steps + 1, n))
-    missed = fallbacks = 0
+    missed = fallbacks = by_ipm = 0
     for k in range(steps):
         idx = np.arange(k, min(k + horizon, steps))
         if predict == "foresight":
@@ -160,14 +160,22 @@ def receding_run(Ad: np.ndarray, Bd: np.ndarray, f: np.ndarray, lo: np.ndarray, 
         else:
             rate = f[k] - f[k - 1] if (predict == "linear" and k > 0) else 0.0
             f_hat = f[k] + np.outer(idx - k, rate)
-        u = plan_first_input(Ad[idx], Bd[idx], lo[idx] - f_hat, hi[idx] - f_hat, x[k], errors, reg=reg,
-                             time_limit=time_limit)
+        lo_k, hi_k = lo[idx] - f_hat, hi[idx] - f_hat
+        if not x[k].any() and (lo_k <= 0.0).all() and (hi_k >= 0.0).all():
+            # at rest, with a prediction the rotors meet: u = 0 keeps every error at 0, and over two or
+            # more instants no other first input does (it reaches the errors one interval later through
+            # an invertible map), so the plan is known without the LP (HiGHS returns exactly 0 there too;
+            # docs/FLIGHT.md: the stretch before the first shortfall is up to half a run's instants)
+            x[k + 1] = 0.0
+            continue
+        u, ipm = plan_first_input(Ad[idx], Bd[idx], lo_k, hi_k, x[k], errors, reg=reg, time_limit=time_limit)
+        by_ipm += ipm and u is not None
         if u is None:
             missed += 1
             u = np.zeros(Bd.shape[2])
         u = np.clip(u, lo[k] - f[k], hi[k] - f[k])  # the present is known, so this is the plan's own range
         x[k + 1] = Ad[k] @ x[k] + Bd[k] @ u
-    return x, missed, fallbacks
+    return x, missed, fallbacks, by_ipm
 
 
 @dataclass
@@ -176,7 +184,8 @@ class RecedingError:
     loop; per_channel: each error's largest after t_settle (phi, theta, psi, z, x, y); t_exit: the
     first instant [s] an error passed limit (the linearisation's range), None if none did;
     missed: instants without a plan; fallbacks: instants where a "learned" prediction held the
-    present on some rotor; learn: its (window [s], order); seconds: wall time."""
+    present on some rotor; learn: its (window [s], order); interior_point: plans the
+    interior-point method gave where the dual simplex gave none; seconds: wall time."""
 
     b: float
     per_channel: tuple[float, ...]
@@ -188,6 +197,7 @@ class RecedingError:
     missed: int
     fallbacks: int
     learn: tuple[float, int]
+    interior_point: int
     seconds: float
 
     def summary(self) -> str:
@@ -195,6 +205,8 @@ class RecedingError:
                 else "least error without foresight")
         how = f"receding horizon {self.horizon:g} s, prediction '{self.predict}', h {self.h:g} s" + (
             f"; {self.missed} instant{'s' * (self.missed != 1)} without a plan" if self.missed else "") + (
+            f"; {self.interior_point} plan{'s' * (self.interior_point != 1)} by the interior-point method, the dual "
+            f"simplex gave none" if self.interior_point else "") + (
             f"; fitted to the last {self.learn[0]:g} s, {self.learn[1]} lags, the present held at {self.fallbacks} "
             f"instants" if self.predict == "learned" else "")
         if self.t_exit is not None:
@@ -217,12 +229,12 @@ def receding_error(p: PlantParameters, *, t_stop: float, t_settle: float, h: flo
 
     start = time.perf_counter()
     t, feas, Ad, Bd = linearised_vehicle(p, t_stop, h)
-    x, missed, fallbacks = receding_run(Ad, Bd, feas.f[:-1], feas.lo[:-1], feas.hi[:-1], range(6),
-                                        horizon=int(round(horizon / h)), predict=predict, reg=reg,
-                                        window=int(round(LEARN_WINDOW / h)), order=LEARN_ORDER)
+    x, missed, fallbacks, by_ipm = receding_run(Ad, Bd, feas.f[:-1], feas.lo[:-1], feas.hi[:-1], range(6),
+                                                horizon=int(round(horizon / h)), predict=predict, reg=reg,
+                                                window=int(round(LEARN_WINDOW / h)), order=LEARN_ORDER)
     e = np.abs(x[:, :6])
     after = e[t >= t_settle].max(axis=0)
     out = np.flatnonzero(e.max(axis=1) > limit)
     return RecedingError(float(after.max()), tuple(float(v) for v in after), predict, horizon, h, limit,
                          float(t[out[0]]) if out.size else None, missed, fallbacks, (LEARN_WINDOW, LEARN_ORDER),
-                         time.perf_counter() - start)
+                         by_ipm, time.perf_counter() - start)
