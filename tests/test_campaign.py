@@ -138,6 +138,11 @@ def test_summary_says_what_each_outcome_means_with_the_profiles_bands(tmp_path):
     flight = outcome_legend(parse_spec(SPEC.format(t_stop=0.3, rho="[1.0]"), profile="flight"))
     assert "(phi 0.05 rad, theta 0.05 rad, psi 0.05 rad, z 0.05 m, x 0.05 m, y 0.05 m)" in flight
     assert "however far" in flight and "position within 100 m" in flight
+    # the limits it names are the scenario's
+    from orchestration.study.scenario import LIMITS
+    assert {(lim.name.split(".")[1], lim.bound) for lim in LIMITS} == {
+        *(("phi", math.pi / 2), ("theta", math.pi / 2), ("psi", math.pi)), *((p, 100.0) for p in ("z", "x", "y")),
+        *((f"{c}_dot", 1e3) for c in ("phi", "theta", "psi", "z", "x", "y"))}
     # the committed summaries carry it (rewritten from their results.csv, nothing else changed)
     committed = Path(__file__).resolve().parents[1] / "docs/evidence/campaigns"
     for name, legend in (("flight_all_rotors", flight), ("bias_amplitude", paper)):
