@@ -84,9 +84,9 @@ def test_solver_time_limit_is_reported_not_hidden():
 
 def test_where_the_simplex_gives_no_answer_the_interior_point_method_decides(monkeypatch):
     # one rotor at 0.4: exact tracking forces a yaw error >= 1.8 rad (feasibility), so no plan
-    # keeps every error within 0.3. HiGHS's dual simplex stopped there with "Not Set" (scipy
-    # 1.16; docs/evidence/campaigns/flight_rotor_loss/feasibility.txt before solve_lp), and the
-    # interior-point method says so
+    # keeps every error within 0.3. HiGHS's dual simplex stops there with "Not Set" (scipy 1.15.3
+    # to 1.17.1; docs/evidence/campaigns/flight_rotor_loss/feasibility.txt before solve_lp), and
+    # the interior-point method says so (in scipy 1.14.1 both end in "Error": pyproject's floor)
     plant = F.plant_parameters(_flight(rho_r_1=0.4, rho_r_2=1.0, rho_r_3=1.0, rho_r_4=1.0))
     r = L.least_error(plant, t_stop=20.0, t_settle=12.0)
     assert r.status == "leaves the linear region"
