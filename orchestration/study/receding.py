@@ -162,10 +162,10 @@ def receding_run(Ad: np.ndarray, Bd: np.ndarray, f: np.ndarray, lo: np.ndarray, 
             f_hat = f[k] + np.outer(idx - k, rate)
         lo_k, hi_k = lo[idx] - f_hat, hi[idx] - f_hat
         if not x[k].any() and (lo_k <= 0.0).all() and (hi_k >= 0.0).all():
-            # at rest, with a prediction the rotors meet: u = 0 keeps every error at 0, and over two or
-            # more instants no other first input does (it reaches the errors one interval later through
-            # an invertible map), so the plan is known without the LP (HiGHS returns exactly 0 there too;
-            # docs/FLIGHT.md: the stretch before the first shortfall is up to half a run's instants)
+            # at rest, with a prediction the rotors meet: u = 0 keeps every error at 0, the least cost,
+            # so it is a plan the LP could return without solving it; on the vehicle over two or more
+            # instants it is the only one (a first input reaches the errors one interval later through an
+            # invertible map), and HiGHS returns exactly 0 there too (docs/FLIGHT.md)
             x[k + 1] = 0.0
             continue
         u, ipm = plan_first_input(Ad[idx], Bd[idx], lo_k, hi_k, x[k], errors, reg=reg, time_limit=time_limit)
