@@ -281,3 +281,17 @@ def test_export_ssp_uses_the_global_fmu_dir(fmu_dir, tmp_path, monkeypatch):
     with zipfile.ZipFile(tmp_path / "x.ssp") as z:
         for name in ("QuadrotorPlant.fmu", "EventTriggeredController.fmu"):
             assert z.read(f"resources/{name}") == (Path(fmu_dir) / name).read_bytes()
+
+
+@pytest.mark.fmu
+def test_archives_of_different_profiles_do_not_overwrite_each_other(fmu_dir, tmp_path, monkeypatch):
+    """Without -o, export-ssp names the archive after the profile (all but paper), so the
+    paper's and the flight profile's archives sit side by side; each carries its own plant."""
+    monkeypatch.chdir(tmp_path)
+    for profile in ("paper", "flight"):
+        assert main(["--fmu-dir", str(fmu_dir), "export-ssp", "--profile", profile]) == 0
+    names = sorted(p.name for p in (tmp_path / "fmus").iterdir())
+    assert names == ["QuadrotorClosedLoop.ssp", "QuadrotorClosedLoop_flight.ssp"]
+    ssd = {n: zipfile.ZipFile(tmp_path / "fmus" / n).read("SystemStructure.ssd").decode() for n in names}
+    assert 'name="actuation"' not in ssd["QuadrotorClosedLoop.ssp"]
+    assert 'name="actuation"' in ssd["QuadrotorClosedLoop_flight.ssp"]

@@ -266,3 +266,47 @@ def test_container_is_the_jacobi_loop(container_run, fmu_dir):
     # carries to ~5e-13 over 1 s. 1e-9 leaves room for that, and is 1e6 below the Gauss-Seidel gap.
     assert np.abs(got - master("jacobi")).max() < 1e-9
     assert np.abs(got - master("gauss-seidel")).max() > 1e-3
+
+
+@pytest.fixture(scope="module")
+def flight_container(fmu_dir, tmp_path_factory):
+    pytest.importorskip("fmu_manipulation_toolbox")
+    from orchestration.cli import main
+    dest = tmp_path_factory.mktemp("flight_container") / "QuadrotorClosedLoop_flight.fmu"
+    assert main(["--fmu-dir", str(fmu_dir), "build-container", "--profile", "flight", "--dest", str(dest)]) == 0
+    return dest
+
+
+def test_flight_container_is_the_jacobi_loop_and_flies(flight_container, fmu_dir):
+    """`build-container --profile flight`: the flight profile on the physical vehicle as one FMU,
+    stepped at the profile's 5 ms, with the rotor thrusts and the mixer's saturation flag among
+    its outputs. Its plant follows our master's Jacobi run of the same profile to 1e-9 over the
+    first second (the loop is chaotic, so only the start is compared digit by digit), and under
+    plain fmpy over 20 s it meets issue 8's nominal targets: position and yaw within 0.05 after
+    12 s, the mixer saturated under 5 % of the time after 2 s."""
+    from fmpy import simulate_fmu
+
+    from controller_fmu.reference import paper_reference
+    from orchestration.interop.container import ROTOR_OUTPUTS
+    from orchestration.study.profiles import scenario
+    from orchestration.study.scenario import STATES, run_closed_loop
+
+    md = read_model_description(str(flight_container))
+    assert float(md.defaultExperiment.stepSize) == 0.005
+    outputs = {v.name for v in md.modelVariables if v.causality == "output"}
+    assert {f"plant.{o}" for o in ROTOR_OUTPUTS} <= outputs
+    run = simulate_fmu(str(flight_container), stop_time=20.0, output_interval=0.005)
+    t = run["time"]
+    assert len(t) == 4001 and t[-1] == pytest.approx(20.0)
+
+    got = np.array([run[f"plant.{s}"] for s in STATES]).T[:201]
+    res = run_closed_loop(scenario("flight", t_stop=1.0, controller={"internal_reference": True}, coupling="jacobi"),
+                          fmu_dir=fmu_dir, build_missing=False)
+    want = np.array([res[f"plant.{s}"] for s in STATES]).T
+    assert want.shape == got.shape and np.abs(got - want).max() < 1e-9
+
+    ref = np.array([paper_reference(tk)[0] for tk in t])  # psi_d, z_d, x_d, y_d
+    late = t >= 12.0
+    errors = {c: np.abs(run[f"plant.{c}"][late] - ref[late, k]).max() for k, c in enumerate(("psi", "z", "x", "y"))}
+    assert max(errors.values()) < 0.05, errors
+    assert run["plant.mixer_saturated"][t > 2.0].mean() < 0.05

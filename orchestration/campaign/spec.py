@@ -48,6 +48,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..study.scenario import expand_channels
+from ..study.start_values import check_core_values, core_parameters_class
 
 MODES = ("grid", "random")
 COMPONENTS = ("plant", "controller")
@@ -148,20 +149,13 @@ def _expand(target: str) -> list[tuple[str, str]]:
 
 def _default(comp: str, name: str) -> float:
     """Default value of an FMU parameter (flat name) from the core's parameter dataclass."""
-    params = _dataclass(comp)()
+    params = core_parameters_class(comp)()
     if hasattr(params, name):
         return getattr(params, name)
     base, _, idx = name.rpartition("_")
     if hasattr(params, base) and idx.isdigit() and int(idx) >= 1:
         return getattr(params, base)[int(idx) - 1]
     raise KeyError(f"{comp} has no parameter {name!r}")
-
-
-def _dataclass(comp: str):
-    from controller_fmu.parameters import ControllerParameters
-    from plant_fmu.parameters import PlantParameters
-
-    return PlantParameters if comp == "plant" else ControllerParameters
 
 
 class _Checker:
@@ -378,7 +372,7 @@ def check_against_fmus(spec: CampaignSpec, fmu_paths: Mapping[str, Path | str]) 
                         value = math.copysign(math.inf, value)
                 fields[name] = value
             try:
-                _core_check(comp, fields)
+                check_core_values(comp, fields)
             except (ValueError, TypeError) as e:
                 m = re.search(r"parameter (\w+)", str(e))
                 culprit = owner.get((comp, m.group(1))) if m else None
@@ -390,17 +384,3 @@ def check_against_fmus(spec: CampaignSpec, fmu_paths: Mapping[str, Path | str]) 
                 values = ", ".join(f"{a}={v!r}" for a, v in case.axes.items())
                 raise ck.error(f"{axis}case {values}: {e}") from None
     return cases
-
-
-def _core_check(comp: str, overrides: dict) -> None:
-    """Build the core's parameter dataclass with the overrides it knows (its __post_init__
-    validates them, as the FMU does at initialization); FMU-only parameters (e.g. the
-    controller's internal_reference) are type-checked only."""
-    import dataclasses
-
-    from fmu_common.tables import replace_flat
-
-    cls = _dataclass(comp)
-    names = {f.name for f in dataclasses.fields(cls)}
-    known = {k: v for k, v in overrides.items() if k in names or k.rpartition("_")[0] in names}
-    replace_flat(cls(), known)

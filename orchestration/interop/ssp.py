@@ -68,10 +68,10 @@ import numpy as np
 
 from .. import __version__
 from ..fmi.fmuinstance import pythonfmu_host_hygiene
-from ..fmi.fmuinstance3 import as_fmi2_scalars
-from ..fmi.master import Component, Connection, fmu_file_error, run, typed_parameters
+from ..fmi.master import Component, Connection, run
 from ..study.results import atomic_path
 from ..study.scenario import CONNECTIONS, Scenario
+from .bindings import ARCHIVE_STEM, bind, check_step, default_archive, read_variables, scenario_parameters
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -82,9 +82,8 @@ NS = {
 for _p, _u in NS.items():
     ET.register_namespace(_p, _u)
 
-DEFAULT_SSP = Path("fmus") / "QuadrotorClosedLoop.ssp"
-DEFAULT_SSP_FMI3 = Path("fmus") / "QuadrotorClosedLoop_fmi3.ssp"  # export-ssp --fmi 3
-SYSTEM_NAME = "QuadrotorClosedLoop"
+DEFAULT_SSP = default_archive(".ssp")
+SYSTEM_NAME = ARCHIVE_STEM
 FMU_MIME = "application/x-fmu-sharedlibrary"
 OSP_ANNOTATION = "com.opensimulationplatform"
 
@@ -94,13 +93,6 @@ def _q(prefix: str, tag: str) -> str:
 
 
 # ------------------------------------------------------------------------------ export
-
-def scenario_parameters(scenario: Optional[Scenario] = None) -> dict[str, dict]:
-    """Parameters an SSP of the scenario must carry, by component: those of `Scenario`, plus
-    internal_reference = true (an SSP system has no reference source)."""
-    sc = scenario or Scenario()
-    return {"controller": {"internal_reference": True, **sc.controller}, "plant": sc.plant_parameters()}
-
 
 def _format_value(typ: str, value) -> str:
     if typ == "Real":
@@ -140,10 +132,7 @@ def export_ssp(path: Path | str = DEFAULT_SSP, *, fmu_dir: Path | str = "fmus", 
     The FMUs are taken from fmu_dir (built there first when missing or stale, unless
     build_missing is false). `scenario` supplies the parameter overrides (plant/controller);
     its t_stop/h/coupling are not used (t_stop and h are arguments here)."""
-    from fmpy import read_model_description
-
-    if not (math.isfinite(h) and h > 0):
-        raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
+    check_step(h)
     if not (math.isfinite(t_stop) and t_stop > t_start):
         raise ValueError(f"stop time {t_stop!r} s must be finite and > start time {t_start!r} s")
     from ..fmi.build3 import pair_paths
@@ -163,36 +152,30 @@ def export_ssp(path: Path | str = DEFAULT_SSP, *, fmu_dir: Path | str = "fmus", 
         "name": SYSTEM_NAME,
         "description": "Quadrotor plant and event-triggered controller, closed loop of Sect. 5"})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
+    # every component checked before any XML is built: a bad value leaves no archive
+    variables = {name: read_variables(name, fmu) for name, fmu in fmus.items()}
+    bound = {name: bind(name, fmu, variables[name], params.get(name, {})) for name, fmu in fmus.items()}
     for name, fmu in fmus.items():
-        try:
-            md = read_model_description(str(fmu), validate=False)
-        except Exception as e:  # a truncated or corrupt file: name it
-            raise fmu_file_error(fmu, name, e) from None
-        if md.fmiVersion.startswith("3."):
-            as_fmi2_scalars(md)
-        variables = {v.name: v for v in md.modelVariables}
         comp = ET.SubElement(elements, _q("ssd", "Component"), {
             "name": name, "type": FMU_MIME, "source": f"resources/{fmu.name}"})
         connectors = ET.SubElement(comp, _q("ssd", "Connectors"))
-        bound = typed_parameters(name, variables, params.get(name, {}))
-        for unknown in [p for p in bound if p not in variables]:
-            raise KeyError(f"component {name!r} ({fmu.name}) has no variable {unknown!r}")
-        for v in md.modelVariables:
+        values, fmu_vars = bound[name], variables[name]
+        for v in fmu_vars.values():
             if v.causality == "output" or (v.causality == "input" and v.name in driven[name]):
                 kind = v.causality
-            elif v.name in bound:
+            elif v.name in values:
                 kind = "parameter"
             else:
                 continue
             c = ET.SubElement(connectors, _q("ssd", "Connector"), {"name": v.name, "kind": kind})
             ET.SubElement(c, _q("ssc", "Integer" if v.type == "Enumeration" else v.type))
-        if bound:
+        if values:
             pb = ET.SubElement(ET.SubElement(comp, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"))
             pset = ET.SubElement(ET.SubElement(pb, _q("ssd", "ParameterValues")), _q("ssv", "ParameterSet"),
                                  {"version": "1.0", "name": f"{name}_scenario"})
             plist = ET.SubElement(pset, _q("ssv", "Parameters"))
-            for pname, value in bound.items():
-                typ = variables[pname].type
+            for pname, value in values.items():
+                typ = fmu_vars[pname].type
                 typ = "Integer" if typ == "Enumeration" else typ
                 p = ET.SubElement(plist, _q("ssv", "Parameter"), {"name": pname})
                 ET.SubElement(p, _q("ssv", typ), {"value": _format_value(typ, value)})
@@ -489,7 +472,8 @@ def register(subparsers) -> None:
         description="Write the closed loop (both FMUs, their connections and the scenario's "
                     "parameters: plant form=channel, controller internal_reference=true) as an SSP 1.0 archive.")
     p.add_argument("--output", "-o", default=None,
-                   help=f"archive to write (default {DEFAULT_SSP}, or {DEFAULT_SSP_FMI3} with --fmi 3)")
+                   help=f"archive to write (default {default_archive('[_PROFILE][_fmi3].ssp')}: the profile's "
+                        "name except for paper, _fmi3 with --fmi 3)")
     p.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="FMI version of the embedded pair: 2.0 (NAME.fmu, default) or 3.0 (NAME_fmi3.fmu)")
     # the global `quadfmu --fmu-dir DIR export-ssp` works too: SUPPRESS keeps this one from resetting it
@@ -513,7 +497,7 @@ def _cmd_export_ssp(args) -> int:
 
     plant, controller = parse_overrides(args.set)
     sc = scenario(args.profile, h=args.step, plant=plant, controller=controller)
-    output = args.output or (DEFAULT_SSP_FMI3 if args.fmi == "3" else DEFAULT_SSP)
+    output = args.output or default_archive(".ssp", args.profile, int(args.fmi))
     path = export_ssp(output, fmu_dir=args.fmu_dir, t_stop=args.stop_time, h=sc.h, scenario=sc, fmi=int(args.fmi))
     print(f"wrote {path}")
     return 0

@@ -98,6 +98,27 @@ sys.exit(main(["--fmu-dir", str(bad), "simulate", "--stop-time", "0.01", "--quie
          code=CORRUPT + """
 sys.exit(main(["--fmu-dir", str(bad), "export-ssp", "-o", str(TMP / "x.ssp")]))
 """, exit_codes=[2]),
+    Case("export_ssp_refused_value", "quadfmu export-ssp --profile flight --set controller.mu_1=5",
+         NO_TB + r"(?=.*error: controller parameter mu_1 = 5\.0 is outside the valid range \(0, 1\))(?=.*archive: absent)",
+         code="""
+from orchestration.cli import main
+rc = main(["--fmu-dir", str(FMU_DIR), "export-ssp", "--profile", "flight", "--set", "controller.mu_1=5",
+           "-o", str(TMP / "x.ssp")])
+print("archive:", "written" if (TMP / "x.ssp").exists() else "absent")
+sys.exit(rc)
+""", exit_codes=[2]),
+    Case("build_container_refused_value", "quadfmu build-container --profile flight --set plant.rho_r_1=1.5",
+         NO_TB + r"(?=.*error: plant parameter rho_r_1 = 1\.5 is outside the valid range \[0, 1\])(?=.*container: absent)",
+         code="""
+from orchestration.cli import main
+rc = main(["--fmu-dir", str(FMU_DIR), "build-container", "--profile", "flight", "--set", "plant.rho_r_1=1.5",
+           "--dest", str(TMP / "c.fmu")])
+print("container:", "written" if (TMP / "c.fmu").exists() else "absent")
+sys.exit(rc)
+""", exit_codes=[2]),
+    Case("build_container_bad_step", "quadfmu build-container --step 0",
+         NO_TB + r".*error: step h = 0\.0 s is outside the valid range \(0, inf\)",
+         argv=Q + ["build-container", "--step", "0", "--dest", "{TMP}/c.fmu"], exit_codes=[2]),
     Case("truncated_fmu_python_api", "master.run on a truncated FMU file",
          r"FmuFileError: FMU file \S*/t\.fmu of component 'plant' is not a readable FMU \(truncated or corrupt\? "
          r"rebuild it\): zipfile\.BadZipFile",

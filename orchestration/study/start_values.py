@@ -1,0 +1,31 @@
+"""Start values checked against the cores before a run or an archive uses them.
+
+The FMUs validate their parameters at fmi2ExitInitializationMode, through the cores' parameter
+dataclasses. Whatever is written for another host to run later (a campaign's cases, an SSP
+archive, a container FMU) is checked here the same way first, so a bad value is refused with
+the core's message (value, parameter, valid range) before anything is written.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Mapping
+
+
+def core_parameters_class(comp: str):
+    """The parameter dataclass of component `comp` ("plant" or "controller")."""
+    from controller_fmu.parameters import ControllerParameters
+    from plant_fmu.parameters import PlantParameters
+
+    return PlantParameters if comp == "plant" else ControllerParameters
+
+
+def check_core_values(comp: str, overrides: Mapping[str, object]) -> None:
+    """Build the core's parameter dataclass with the overrides it knows (its __post_init__
+    validates them, as the FMU does at initialization); FMU-only parameters (e.g. the
+    controller's internal_reference) are left to the FMU's type check."""
+    from fmu_common.tables import replace_flat
+
+    cls = core_parameters_class(comp)
+    names = {f.name for f in dataclasses.fields(cls)}
+    known = {k: v for k, v in overrides.items() if k in names or k.rpartition("_")[0] in names}
+    replace_flat(cls(), known)
