@@ -24,6 +24,20 @@ fmu.write_bytes(bytes(data))
 from orchestration.cli import main
 """
 
+
+def _refused_start_value(command: str, args: list, error: str) -> Case:
+    """An archive command given a start value out of range: the core's error, and no file
+    (args ends with the option that names the output)."""
+    return Case(f"{command}_refused_value", f"quadfmu {' '.join(args[:-1])}",
+                NO_TB + rf"(?=.*error: {error})(?=.*output: absent)", code=f"""
+from orchestration.cli import main
+out = TMP / "archive"
+rc = main(["--fmu-dir", str(FMU_DIR), *{args!r}, str(out)])
+print("output:", "written" if out.exists() else "absent")
+sys.exit(rc)
+""", exit_codes=[2])
+
+
 CASES = [
     Case("refused_parameter", "quadfmu simulate with a controller parameter outside its range",
          NO_TB + r".*controller parameter mu_1 = 2\.0 is outside the valid range \(0, 1\)",
@@ -98,24 +112,11 @@ sys.exit(main(["--fmu-dir", str(bad), "simulate", "--stop-time", "0.01", "--quie
          code=CORRUPT + """
 sys.exit(main(["--fmu-dir", str(bad), "export-ssp", "-o", str(TMP / "x.ssp")]))
 """, exit_codes=[2]),
-    Case("export_ssp_refused_value", "quadfmu export-ssp --profile flight --set controller.mu_1=5",
-         NO_TB + r"(?=.*error: controller parameter mu_1 = 5\.0 is outside the valid range \(0, 1\))(?=.*archive: absent)",
-         code="""
-from orchestration.cli import main
-rc = main(["--fmu-dir", str(FMU_DIR), "export-ssp", "--profile", "flight", "--set", "controller.mu_1=5",
-           "-o", str(TMP / "x.ssp")])
-print("archive:", "written" if (TMP / "x.ssp").exists() else "absent")
-sys.exit(rc)
-""", exit_codes=[2]),
-    Case("build_container_refused_value", "quadfmu build-container --profile flight --set plant.rho_r_1=1.5",
-         NO_TB + r"(?=.*error: plant parameter rho_r_1 = 1\.5 is outside the valid range \[0, 1\])(?=.*container: absent)",
-         code="""
-from orchestration.cli import main
-rc = main(["--fmu-dir", str(FMU_DIR), "build-container", "--profile", "flight", "--set", "plant.rho_r_1=1.5",
-           "--dest", str(TMP / "c.fmu")])
-print("container:", "written" if (TMP / "c.fmu").exists() else "absent")
-sys.exit(rc)
-""", exit_codes=[2]),
+    _refused_start_value("export_ssp", ["export-ssp", "--profile", "flight", "--set", "controller.mu_1=5", "-o"],
+                         r"controller parameter mu_1 = 5\.0 is outside the valid range \(0, 1\)"),
+    _refused_start_value("build_container", ["build-container", "--profile", "flight", "--set", "plant.rho_r_1=1.5",
+                                             "--dest"],
+                         r"plant parameter rho_r_1 = 1\.5 is outside the valid range \[0, 1\]"),
     Case("build_container_bad_step", "quadfmu build-container --step 0",
          NO_TB + r".*error: step h = 0\.0 s is outside the valid range \(0, inf\)",
          argv=Q + ["build-container", "--step", "0", "--dest", "{TMP}/c.fmu"], exit_codes=[2]),
