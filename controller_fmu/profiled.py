@@ -6,7 +6,7 @@ which is EventTriggeredController.fmu with every parameter of controller_fmu/pro
 as its start value (in the modelDescription and in the instance, after fmi2Instantiate and after
 fmi2Reset alike). Set nothing and it runs the flight profile; set a parameter and it overrides
 the profile's value, as on the plain FMU. The paper profile is the plain FMU itself (paper.ssv
-is every default written out).
+is every default written out). profiled3.py does the same for the FMI 3.0 controller.
 """
 from __future__ import annotations
 
@@ -33,22 +33,16 @@ def with_profile(table, name: str) -> list:
     return [dataclasses.replace(v, start=values[v.name]) if v.name in values else v for v in table]
 
 
-class FlightController(EventTriggeredControllerAdapter):
-    """EventTriggeredController with the flight profile (flight.ssv) as its start values."""
-    PROFILE = "flight"
-    VARIABLES = with_profile(EventTriggeredControllerAdapter.VARIABLES, PROFILE)
+def profiled_class(base: type, profile: str, name: str, module: str) -> type:
+    """`base` (an adapter class) with the start values of `profile`, as class `name` of `module`
+    (the build imports it as "module:name")."""
+    return type(name, (base,), {"PROFILE": profile, "VARIABLES": with_profile(base.VARIABLES, profile),
+                                "__module__": module,
+                                "__doc__": f"{base.__name__} with controller_fmu/profiles/{profile}.ssv as its "
+                                           "start values."})
 
 
-class X500Controller(EventTriggeredControllerAdapter):
-    """EventTriggeredController with the x500 profile (x500.ssv) as its start values."""
-    PROFILE = "x500"
-    VARIABLES = with_profile(EventTriggeredControllerAdapter.VARIABLES, PROFILE)
-
-
-class X500ExactController(EventTriggeredControllerAdapter):
-    """EventTriggeredController with the x500_exact profile (x500_exact.ssv) as its start values."""
-    PROFILE = "x500_exact"
-    VARIABLES = with_profile(EventTriggeredControllerAdapter.VARIABLES, PROFILE)
-
-
+FlightController = profiled_class(EventTriggeredControllerAdapter, "flight", "FlightController", __name__)
+X500Controller = profiled_class(EventTriggeredControllerAdapter, "x500", "X500Controller", __name__)
+X500ExactController = profiled_class(EventTriggeredControllerAdapter, "x500_exact", "X500ExactController", __name__)
 CLASSES = {cls.PROFILE: cls for cls in (FlightController, X500Controller, X500ExactController)}

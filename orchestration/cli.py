@@ -52,12 +52,10 @@ class Progress:
 
 def cmd_build(args) -> int:
     paths = []
-    if args.profile and args.fmi == "3":
-        raise ValueError("--profile builds FMI 2.0 controllers only; give --fmi 2 or both")
     if args.fmi in ("2", "both"):
         paths += build(args.fmu_dir, force=args.force, profiles=args.profile).values()
     if args.fmi in ("3", "both"):
-        paths += build3(args.fmu_dir, force=args.force).values()
+        paths += build3(args.fmu_dir, force=args.force, profiles=args.profile).values()
     for path in paths:
         problems = validate(path)
         print(f"{path}: {'valid' if not problems else 'INVALID'}")
@@ -374,9 +372,9 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--fmi", choices=("2", "3", "both"), default="both",
                    help="FMI version: 2.0 (NAME.fmu), 3.0 (NAME_fmi3.fmu, docs/FMI3.md) or both (default)")
     b.add_argument("--profile", action="append", default=[], choices=PROFILED,
-                   help="also build EventTriggeredController_PROFILE.fmu, the FMI 2.0 controller with the "
-                        "profile's values as its start values, for hosts that cannot load an .ssv "
-                        "(repeatable)")
+                   help="also build EventTriggeredController_PROFILE.fmu (and _fmi3.fmu, per --fmi): the "
+                        "controller with the profile's values as its start values, for hosts that cannot "
+                        "load an .ssv (repeatable)")
     b.set_defaults(func=cmd_build)
 
     s = sub.add_parser("simulate", help="run the paper's scenario (Sect. 5) through the FMUs: the paper's "

@@ -12,8 +12,7 @@ from fmpy import read_model_description
 from controller_fmu import profiles
 from controller_fmu.adapter import EventTriggeredControllerAdapter
 from controller_fmu.profiled import CLASSES, STEP, with_profile
-from orchestration.fmi.build import CONTROLLER, PROFILED, fmu_path, profiled_spec
-from orchestration.fmi.fmuinstance import FmuInstance
+from orchestration.fmi.build import PROFILED, profiled_spec
 from orchestration.fmi.master import Component, run
 from orchestration.study import profiles as study_profiles
 from orchestration.study.scenario import CONNECTIONS, LIMITS, STATES, reference_inputs
@@ -50,21 +49,31 @@ def test_unknown_profile_is_refused_naming_the_valid_ones():
 
 @pytest.fixture(scope="module")
 def profiled_dir(fmu_dir, tmp_path_factory):
-    """The session's FMUs plus EventTriggeredController_flight.fmu, built by the command line."""
+    """The session's FMUs, their FMI 3.0 versions and EventTriggeredController_flight(_fmi3).fmu,
+    built by the command line."""
     import shutil
 
     from orchestration.cli import main
     folder = tmp_path_factory.mktemp("profiled")
     for path in fmu_dir.glob("*.fmu"):
         shutil.copy2(path, folder / path.name)
-    assert main(["--fmu-dir", str(folder), "build", "--fmi", "2", "--profile", "flight"]) == 0
+    assert main(["--fmu-dir", str(folder), "build", "--profile", "flight"]) == 0
     return folder
 
 
+def _paths(folder, fmi: int):
+    """(plant, plain controller, flight-profiled controller) of FMI version fmi."""
+    from orchestration.fmi.build3 import pair_paths
+    pair = pair_paths(folder, fmi, build_missing=False)
+    return pair["plant"], pair["controller"], folder / f"EventTriggeredController_flight{'_fmi3' if fmi == 3 else ''}.fmu"
+
+
 @pytest.mark.fmu
-def test_profiled_fmu_declares_the_profile_as_its_start_values(profiled_dir):
-    path = profiled_dir / "EventTriggeredController_flight.fmu"
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_profiled_fmu_declares_the_profile_as_its_start_values(profiled_dir, fmi):
+    _, plain_path, path = _paths(profiled_dir, fmi)
     md = read_model_description(str(path), validate=True)
+    assert md.fmiVersion.startswith(str(fmi))
     assert md.coSimulation.modelIdentifier == "EventTriggeredController_flight"
     assert float(md.defaultExperiment.stepSize) == STEP
     starts = {v.name: v.start for v in md.modelVariables}
@@ -76,15 +85,17 @@ def test_profiled_fmu_declares_the_profile_as_its_start_values(profiled_dir):
             assert float(text) == value, name
         else:
             assert text == value, name
-    plain = {v.name: v.start for v in read_model_description(str(fmu_path(CONTROLLER, profiled_dir))).modelVariables}
+    plain = {v.name: v.start for v in read_model_description(str(plain_path)).modelVariables}
     assert starts.keys() == plain.keys()
 
 
 @pytest.mark.fmu
-def test_profiled_fmu_reads_the_profile_after_instantiate_and_after_reset(profiled_dir):
-    """Its instance starts at the profile's values, a set value overrides one, and fmi2Reset
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_profiled_fmu_reads_the_profile_after_instantiate_and_after_reset(profiled_dir, fmi):
+    """Its instance starts at the profile's values, a set value overrides one, and a reset
     brings the profile back (pythonfmu builds a new slave object)."""
-    with FmuInstance(profiled_dir / "EventTriggeredController_flight.fmu", "profiled") as c:
+    from orchestration.fmi.fmuinstance3 import open_instance
+    with open_instance(_paths(profiled_dir, fmi)[2], "profiled") as c:
         c.instantiate()
         assert c.get(["mu_4", "p1_1", "dob_wn_4"]) == pytest.approx(
             [profiles.load("flight")[k] for k in ("mu_4", "p1_1", "dob_wn_4")], rel=0, abs=0)
@@ -95,21 +106,23 @@ def test_profiled_fmu_reads_the_profile_after_instantiate_and_after_reset(profil
 
 
 @pytest.mark.fmu
-def test_profiled_fmu_with_nothing_set_flies_as_the_plain_fmu_with_the_ssv(profiled_dir):
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_profiled_fmu_with_nothing_set_flies_as_the_plain_fmu_with_the_ssv(profiled_dir, fmi):
     """The flight scenario for 2 s: the profiled controller with no controller parameter set
     gives the plain controller's run with flight.ssv set, bit for bit (the same FMU code and the
     same doubles: any start value off by one bit would show)."""
+    plant_path, plain_path, profiled_path = _paths(profiled_dir, fmi)
     sc = study_profiles.scenario("flight", t_stop=2.0)
-    plant = Component("plant", str(profiled_dir / "QuadrotorPlant.fmu"), sc.plant_parameters())
+    plant = Component("plant", str(plant_path), sc.plant_parameters())
 
     def fly(controller: Component):
         res = run([controller, plant], CONNECTIONS, t_stop=sc.t_stop, h=sc.h, external=reference_inputs,
                   limits=LIMITS, record=[f"plant.{s}" for s in STATES] + [f"controller.n_tx_{i}" for i in range(1, 7)])
         return np.array([res[n].astype(float) for n in res.dtype.names]).T
 
-    plain = fly(Component("controller", str(fmu_path(CONTROLLER, profiled_dir)), sc.controller))
-    profiled = fly(Component("controller", str(profiled_dir / "EventTriggeredController_flight.fmu"), {}))
+    plain = fly(Component("controller", str(plain_path), sc.controller))
+    profiled = fly(Component("controller", str(profiled_path), {}))
     assert plain.shape == profiled.shape and np.array_equal(plain, profiled)
     # and it is not the plain FMU's own defaults (the paper's gains) that were compared
-    paper = fly(Component("controller", str(fmu_path(CONTROLLER, profiled_dir)), {}))
+    paper = fly(Component("controller", str(plain_path), {}))
     assert not np.array_equal(plain, paper)
