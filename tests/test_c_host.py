@@ -120,14 +120,14 @@ def parse_host_output(stdout: str) -> list[tuple[float, list[float]]]:
     return rows
 
 
-@pytest.fixture(scope="module")
-def in_process(c_host):
-    """The same controller, same call sequence and inputs, in this process through fmpy."""
+def run_in_process(fmu, parameters: dict) -> list[tuple[float, list[float]]]:
+    """The host's call sequence and inputs on `fmu`, in this process through fmpy, with
+    `parameters` set in initialization mode."""
     rows = []
-    with FmuInstance(c_host["fmu"], instance_name="c_host_reference") as inst:
+    with FmuInstance(fmu, instance_name="c_host_reference") as inst:
         inst.instantiate()
         inst.setup(0.0, N_STEPS * H)
-        inst.set_parameters({"internal_reference": True})
+        inst.set_parameters(parameters)
         inst.enter_init()
         inst.set(list(INPUTS), list(INPUTS.values()))
         inst.exit_init()
@@ -138,6 +138,19 @@ def in_process(c_host):
             inst.do_step(t, H)
         inst.terminate()
     return rows
+
+
+@pytest.fixture(scope="module")
+def in_process(c_host):
+    """The same controller, same call sequence and inputs, in this process through fmpy."""
+    return run_in_process(c_host["fmu"], {"internal_reference": True})
+
+
+def run_host(h, libpython: Path) -> list[tuple[float, list[float]]]:
+    proc = subprocess.run(host_command(h, str(libpython)), env=host_environment(), capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return parse_host_output(proc.stdout)
 
 
 @pytest.mark.parametrize("mode", ["dlopen", "ld_preload"])
@@ -176,3 +189,26 @@ def test_fmu_binary_needs_libpython_from_the_host(c_host):
                           text=True, timeout=60)
     assert proc.returncode == 3
     assert "undefined symbol: _Py" in proc.stderr or "undefined symbol: Py" in proc.stderr
+
+
+def test_c_host_runs_a_profile_without_its_ssv(c_host, in_process, tmp_path):
+    """EventTriggeredController_flight.fmu (`quadfmu build --profile flight`) in the C host, which
+    sets nothing but internal_reference: its outputs are bit-identical to the plain controller's
+    in this process with flight.ssv's 116 values set, and differ from the plain controller's own
+    defaults (the paper's gains)."""
+    from controller_fmu import profiles
+    from orchestration.fmi.build import build
+
+    fmu = build(tmp_path, profiles=["flight"])["EventTriggeredController_flight"]
+    md = read_model_description(str(fmu))
+    unzipdir = Path(extract(str(fmu), unzipdir=str(tmp_path / "profiled")))
+    variables = {v.name: v.valueReference for v in md.modelVariables}
+    assert variables == c_host["vr"]  # the same interface, so the same command line
+    profiled = {**c_host, "guid": md.guid, "resources": (unzipdir / "resources").as_uri(),
+                "so": unzipdir / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"}
+    rows = run_host(profiled, c_host["libpython"])
+    want = run_in_process(c_host["fmu"], {**profiles.load("flight"), "internal_reference": True})
+    assert [t for t, _ in rows] == [t for t, _ in want]
+    for k, ((_, got), (_, ref)) in enumerate(zip(rows, want)):
+        assert got == ref, (k, [n for n, a, b in zip(OUTPUTS, got, ref) if a != b])
+    assert any(got != ref for (_, got), (_, ref) in zip(rows, in_process))
