@@ -3,9 +3,9 @@ for FMI 2.0): `quadfmu build --profile flight` writes EventTriggeredController_f
 from __future__ import annotations
 
 from .adapter3 import EventTriggeredControllerAdapter3
-from .profiled import profiled_class
+from .profiled import profiled
 
-FlightController3 = profiled_class(EventTriggeredControllerAdapter3, "flight", "FlightController3", __name__)
-X500Controller3 = profiled_class(EventTriggeredControllerAdapter3, "x500", "X500Controller3", __name__)
-X500ExactController3 = profiled_class(EventTriggeredControllerAdapter3, "x500_exact", "X500ExactController3", __name__)
+FlightController3 = profiled(EventTriggeredControllerAdapter3, "flight", "FlightController3", __name__)
+X500Controller3 = profiled(EventTriggeredControllerAdapter3, "x500", "X500Controller3", __name__)
+X500ExactController3 = profiled(EventTriggeredControllerAdapter3, "x500_exact", "X500ExactController3", __name__)
 CLASSES = {cls.PROFILE: cls for cls in (FlightController3, X500Controller3, X500ExactController3)}

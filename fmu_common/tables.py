@@ -75,3 +75,26 @@ def replace_flat(instance, overrides: Mapping[str, object]):
             continue
         raise KeyError(f"{type(instance).__name__} has no parameter {key!r}")
     return dataclasses.replace(instance, **changes)
+
+
+def with_starts(table, values: Mapping[str, object], what: str) -> list:
+    """`table` (a list of Var) with `values` as the start values of its parameters; `what` names
+    the set in the error for a name the table lacks or that is no parameter."""
+    by_name = {v.name: v for v in table}
+    unknown = sorted(set(values) - set(by_name))
+    if unknown:
+        raise ValueError(f"{what} sets {', '.join(unknown)}, which the FMU does not have")
+    for key in values:
+        if by_name[key].causality != "parameter":
+            raise ValueError(f"{what} sets {key}, a {by_name[key].causality}, not a parameter")
+    return [dataclasses.replace(v, start=values[v.name]) if v.name in values else v for v in table]
+
+
+def profiled_class(base: type, name: str, module: str, profile: str, values: Mapping[str, object],
+                   what: str) -> type:
+    """Adapter class `name` of `module` (a build imports it as "module:name"): `base` with
+    `values` (the set `what` of profile `profile`) as its start values, in its modelDescription
+    and in every instance, since the attributes start from the table."""
+    return type(name, (base,), {"PROFILE": profile, "VARIABLES": with_starts(base.VARIABLES, values, what),
+                                "__module__": module,
+                                "__doc__": f"{base.__name__} with {what} as its start values."})

@@ -372,9 +372,9 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--fmi", choices=("2", "3", "both"), default="both",
                    help="FMI version: 2.0 (NAME.fmu), 3.0 (NAME_fmi3.fmu, docs/FMI3.md) or both (default)")
     b.add_argument("--profile", action="append", default=[], choices=PROFILED,
-                   help="also build EventTriggeredController_PROFILE.fmu (and _fmi3.fmu, per --fmi): the "
-                        "controller with the profile's values as its start values, for hosts that cannot "
-                        "load an .ssv (repeatable)")
+                   help="also build QuadrotorPlant_PROFILE.fmu and EventTriggeredController_PROFILE.fmu (and "
+                        "their _fmi3 versions, per --fmi): the pair with the profile's values as their start "
+                        "values, for hosts that cannot load an .ssv (repeatable)")
     b.set_defaults(func=cmd_build)
 
     s = sub.add_parser("simulate", help="run the paper's scenario (Sect. 5) through the FMUs: the paper's "

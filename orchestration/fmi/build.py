@@ -1,6 +1,7 @@
 """Build the project's two FMUs (plant, controller) into a folder, rebuilding only when stale."""
 from __future__ import annotations
 
+import importlib
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,23 +31,28 @@ CONTROLLER = FmuSpec("EventTriggeredController", "controller_fmu.adapter:EventTr
                      (ROOT / "controller_fmu", ROOT / "fmu_common"),
                      "Event-triggered adaptive finite-time command-filtered backstepping controller, eqs. (4)-(28)")
 SPECS = (PLANT, CONTROLLER)
-# controller FMUs with a profile's values as their start values (controller_fmu/profiled.py)
+# the pair with a profile's values as their start values (plant_fmu/profiled.py, controller_fmu/profiled.py)
 PROFILED = ("flight", "x500", "x500_exact")
 
 
-def profiled_spec(profile: str) -> FmuSpec:
-    """EventTriggeredController_<profile>: the controller with controller_fmu/profiles/<profile>.ssv
-    as its start values and the profile's 5 ms step in its DefaultExperiment."""
+def profiled_specs(profile: str, *, fmi3: bool = False) -> tuple[FmuSpec, FmuSpec]:
+    """(QuadrotorPlant_<profile>, EventTriggeredController_<profile>): the plant with the profile's
+    vehicle and physical scenario, the controller with controller_fmu/profiles/<profile>.ssv, as
+    their start values, and the profile's 5 ms step in their DefaultExperiment; with fmi3, their
+    FMI 3.0 adapters (profiled3.py)."""
     if profile not in PROFILED:
         raise ValueError(f"profile = {profile!r} is not one of {', '.join(PROFILED)} (the paper profile is "
-                         f"{CONTROLLER.model_name}.fmu itself)")
+                         f"{PLANT.model_name}.fmu and {CONTROLLER.model_name}.fmu themselves)")
     from controller_fmu.adapter import DEFAULT_EXPERIMENT
-    from controller_fmu.profiled import CLASSES, STEP
+    from controller_fmu.profiled import STEP
 
-    return FmuSpec(f"{CONTROLLER.model_name}_{profile}", f"controller_fmu.profiled:{CLASSES[profile].__name__}",
-                   CONTROLLER.packages,
-                   f"{CONTROLLER.description}; every parameter starts at controller_fmu/profiles/{profile}.ssv",
-                   (DEFAULT_EXPERIMENT[0], DEFAULT_EXPERIMENT[1], STEP))
+    experiment = (DEFAULT_EXPERIMENT[0], DEFAULT_EXPERIMENT[1], STEP)
+    specs = []
+    for base, package in ((PLANT, "plant_fmu"), (CONTROLLER, "controller_fmu")):
+        module = importlib.import_module(f"{package}.profiled{'3' if fmi3 else ''}")
+        specs.append(FmuSpec(f"{base.model_name}_{profile}", f"{module.__name__}:{module.CLASSES[profile].__name__}",
+                             base.packages, f"{base.description}; started from the {profile} profile", experiment))
+    return specs[0], specs[1]
 
 
 def fmu_path(spec: FmuSpec, folder: Path | str = DEFAULT_FMU_DIR) -> Path:
@@ -55,15 +61,15 @@ def fmu_path(spec: FmuSpec, folder: Path | str = DEFAULT_FMU_DIR) -> Path:
 
 def build(folder: Path | str = DEFAULT_FMU_DIR, *, force: bool = False, log=None,
           profiles: Sequence[str] = ()) -> dict[str, Path]:
-    """Build both FMUs into folder (when missing, stale or force), and the profiled controller
-    of each of `profiles` (PROFILED); returns {model_name: path}.
+    """Build both FMUs into folder (when missing, stale or force), and the profiled pair of
+    each of `profiles` (PROFILED); returns {model_name: path}.
 
     Each build is announced through `log` (a callable taking one string) when given, else at
     INFO on this module's logger."""
     from plant_fmu.adapter import DEFAULT_EXPERIMENT  # the paper's, for both
 
     paths = {}
-    for spec in SPECS + tuple(profiled_spec(p) for p in dict.fromkeys(profiles)):
+    for spec in SPECS + tuple(s for p in dict.fromkeys(profiles) for s in profiled_specs(p)):
         path = fmu_path(spec, folder)
         if force or not path.exists() or is_stale(path, spec.packages):
             (log or logger.info)(f"building {path}")

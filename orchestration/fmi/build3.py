@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Sequence
 
 from .. import __version__
-from .build import CONTROLLER, DEFAULT_FMU_DIR, PLANT, FmuSpec, profiled_spec
+from .build import CONTROLLER, DEFAULT_FMU_DIR, PLANT, FmuSpec, profiled_specs
 from .fmubuild3 import build_fmu3, fmu3_path, is_stale3
 
 logger = logging.getLogger(__name__)
@@ -30,24 +30,15 @@ def fmu_path3(spec: FmuSpec, folder: Path | str = DEFAULT_FMU_DIR) -> Path:
     return fmu3_path(spec.model_name, folder)
 
 
-def profiled_spec3(profile: str) -> FmuSpec:
-    """build.profiled_spec's controller with the FMI 3.0 adapter (controller_fmu/profiled3.py)."""
-    spec = profiled_spec(profile)  # refuses a profile without one
-    from controller_fmu.profiled3 import CLASSES
-
-    return FmuSpec(spec.model_name, f"controller_fmu.profiled3:{CLASSES[profile].__name__}", spec.packages,
-                   spec.description, spec.default_experiment)
-
-
 def build3(folder: Path | str = DEFAULT_FMU_DIR, *, force: bool = False, log=None,
            profiles: Sequence[str] = ()) -> dict[str, Path]:
     """Build the FMI 3.0 FMUs into folder (when missing, stale or force), and the profiled
-    controller of each of `profiles`; returns {model_name: path}. Each build is announced
+    co-simulation pair of each of `profiles`; returns {model_name: path}. Each build is announced
     through `log` when given, else at INFO."""
     from plant_fmu.adapter import DEFAULT_EXPERIMENT
 
     paths = {}
-    for spec in SPECS3 + tuple(profiled_spec3(p) for p in dict.fromkeys(profiles)):
+    for spec in SPECS3 + tuple(s for p in dict.fromkeys(profiles) for s in profiled_specs(p, fmi3=True)):
         path = fmu_path3(spec, folder)
         if force or not path.exists() or is_stale3(path, spec.packages):
             (log or logger.info)(f"building {path}")
