@@ -16,10 +16,10 @@ outputs read after the previous step, steps both FMUs from t_k = k h, then reads
 The controller's commands therefore reach the plant one step late: the plant integrates
 [t_k, t_k + h) with the controller output evaluated at t_k from x(t_{k-1}). That is
 orchestration.fmi.master's coupling="jacobi". The plant is placed first in the configuration, so
-the toolbox initializes it first (its initialization order cuts the loop before the first FMU). The controller then starts its filters from x(t0), not from
-zero inputs. The container's outputs are live reads of the embedded FMUs. The exposed
-controller outputs at t_k are therefore the command the plant gets over [t_k, t_k + h), not
-the sample the controller latches at t_k.
+the toolbox initializes it first (its initialization order cuts the loop before the first FMU).
+The controller then starts its filters from x(t0), not from zero inputs. The container's outputs
+are live reads of the embedded FMUs. The exposed controller outputs at t_k are therefore the
+command the plant gets over [t_k, t_k + h), not the sample the controller latches at t_k.
 """
 from __future__ import annotations
 
