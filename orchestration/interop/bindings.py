@@ -61,5 +61,8 @@ def bind(name: str, fmu: Path, variables: Mapping[str, object], params: Mapping[
     bound = typed_parameters(name, variables, params)
     for unknown in [p for p in bound if p not in variables]:
         raise KeyError(f"component {name!r} ({fmu.name}) has no variable {unknown!r}")
+    if name == "controller" and bound.get("internal_reference") is False:
+        raise ValueError("controller.internal_reference = false: the archive has no reference source, so the "
+                         "controller must make the reference itself (valid: true, the default)")
     check_core_values(name, bound)
     return bound
