@@ -3,7 +3,7 @@ FMU): the scenario's start values, typed and checked before anything is written,
 archive's default name.
 
 A host reads these start values at initialization, long after the archive was written, so a
-bad one is refused here: an unknown name with the FMU's close matches, a value of the wrong type
+bad one is refused here: a name the FMU does not have, a value of the wrong type
 by the modelDescription (`typed_parameters`), a value out of range by the core's own validation
 (`check_core_values`), each naming the value, the parameter and what it accepts.
 """
