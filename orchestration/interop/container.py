@@ -34,7 +34,6 @@ from ..study.results import atomic_path
 from ..study.scenario import CONNECTIONS, STATES, Scenario
 from .bindings import bind, check_step, default_archive, read_variables, scenario_parameters
 
-DEFAULT_DEST = default_archive(".fmu")
 # controller outputs exposed next to the 12 plant states
 CONTROLLER_OUTPUTS = ("tau_T", "tau_phi", "tau_theta", "tau_psi", "u_a_4", "u_a_5", "u_a_6", "phi_d", "theta_d",
                       *(f"n_tx_{i}" for i in range(1, 7)))
