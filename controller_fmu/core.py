@@ -2,7 +2,7 @@
 
 Paper: "Fuzzy Approximation-Based Adaptive Finite-Time Tracking Control for a Quadrotor UAV
 with Actuator Faults", Int. J. Fuzzy Systems (2022), Sect. 3, eqs. (4)-(28); the reading of the
-OCR-garbled eq. (11) follows ../shared/paper/NOTES.md (see controller_fmu/README.md).
+OCR-garbled eq. (11) follows the reading in controller_fmu/README.md.
 
 Channels i = 1..6 = (phi, theta, psi, z, x, y) are NumPy arrays of length 6 at this interface.
 The mathematics is in controller_fmu/kernels.py (scalar kernels, compiled by numba when it is

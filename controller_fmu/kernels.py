@@ -327,7 +327,7 @@ def laws(P, X, i, eta_i, eta_dot_i, eta_d, eta_d_dot, S, fuzzy, ob):
         alpha1c_dot = X[_EPS2 + i]
     v2 = eta_dot_i - X[_EPS1 + i]
     zeta2 = v2 - X[_Z2 + i]
-    # eq. (11)/(22), as read in NOTES.md: cancels the cross terms of steps (29)-(33)
+    # eq. (11)/(22), as read in controller_fmu/README.md: cancels the cross terms of steps (29)-(33)
     bracket = (P[_P2 + i] * v2 + P[_Q2 + i] * sig(zeta2, P[_N]) + v1 - alpha1c_dot + zeta2
                + P[_GI + i] * X[_LAM + i])
     if fuzzy:

@@ -189,7 +189,7 @@ def _check(name: str, value, ok: bool, valid: str) -> None:
         raise ValueError(f"controller parameter {name} = {value!r} is outside the valid range {valid}")
 
 
-_POSITIVE_VECTORS = ("R", "L1", "L2", "p1", "p2", "k1", "l1", "k2", "l2", "h", "kappa", "rho_c")
+_POSITIVE_VECTORS = ("R", "L1", "L2", "p1", "p2", "k1", "l1", "k2", "l2", "h", "kappa")  # rho_c: (0, 1] below
 _NONNEGATIVE_VECTORS = ("q1", "q2", "r1", "r2", "s2")
 
 

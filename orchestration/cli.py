@@ -72,6 +72,9 @@ def _scenarios_from(args) -> list[tuple[Scenario, Path]]:
     from .study.profiles import scenario
 
     plant, controller = parse_overrides(args.set)
+    if "trigger" in controller:  # each mode's runs set it, so a --set would be overwritten unseen
+        raise ValueError(f"controller.trigger = {controller['trigger']!r} cannot be given with --set: "
+                         f"--trigger chooses it (event, time or both)")
     if args.plant_form:
         plant.setdefault("form", args.plant_form)
     if args.scheme:

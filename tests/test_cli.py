@@ -9,6 +9,7 @@ import importlib.metadata
 import os
 import random
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -286,12 +287,20 @@ def test_export_ssp_uses_the_global_fmu_dir(fmu_dir, tmp_path, monkeypatch):
 @pytest.mark.fmu
 def test_archives_of_different_profiles_do_not_overwrite_each_other(fmu_dir, tmp_path, monkeypatch):
     """Without -o, export-ssp names the archive after the profile (all but paper), so the
-    paper's and the flight profile's archives sit side by side; each carries its own plant."""
+    paper's and the flight profile's archives sit side by side; each carries its own plant. They
+    go to --fmu-dir, next to the FMUs, not to ./fmus."""
     monkeypatch.chdir(tmp_path)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    for name in ("QuadrotorPlant.fmu", "EventTriggeredController.fmu"):
+        shutil.copy2(Path(fmu_dir) / name, mine / name)
     for profile in ("paper", "flight"):
-        assert main(["--fmu-dir", str(fmu_dir), "export-ssp", "--profile", profile]) == 0
-    names = sorted(p.name for p in (tmp_path / "fmus").iterdir())
+        assert main(["--fmu-dir", str(mine), "export-ssp", "--profile", profile]) == 0
+    assert not (tmp_path / "fmus").exists()
+    names = sorted(p.name for p in mine.glob("*.ssp"))
     assert names == ["QuadrotorClosedLoop.ssp", "QuadrotorClosedLoop_flight.ssp"]
-    ssd = {n: zipfile.ZipFile(tmp_path / "fmus" / n).read("SystemStructure.ssd").decode() for n in names}
+    ssd = {n: zipfile.ZipFile(mine / n).read("SystemStructure.ssd").decode() for n in names}
     assert 'name="actuation"' not in ssd["QuadrotorClosedLoop.ssp"]
     assert 'name="actuation"' in ssd["QuadrotorClosedLoop_flight.ssp"]
+    assert main(["--fmu-dir", str(mine), "build-container"]) == 0  # the container too
+    assert (mine / "QuadrotorClosedLoop.fmu").is_file() and not (tmp_path / "fmus").exists()

@@ -344,6 +344,14 @@ def test_validation_mu(mu):
     _raises_naming("mu_1", mu, mu=(mu,) + (0.5,) * 5)
 
 
+@pytest.mark.parametrize("rho", [0.0, -0.5, 1.5])
+def test_validation_rho_c_names_its_own_range(rho):
+    """rho_c_i, the effectiveness the controller assumes, lies in (0, 1], and the message says so
+    (0 once named the range of the positive gains, (0, inf))."""
+    with pytest.raises(ValueError, match=re.escape(f"rho_c_1 = {rho!r} is outside the valid range (0, 1]")):
+        ControllerParameters(rho_c=(rho,) + (0.8,) * 5)
+
+
 @pytest.mark.parametrize("s1", [4.0, 3.0])
 def test_validation_s1_above_s2_over_one_minus_mu(s1):
     """s1 > s2/(1 - mu) is required (mu = 0.5, s2 = 2 -> bound 4, itself excluded)."""

@@ -1,7 +1,7 @@
 """The controller's equations, one by one, at a constructed state (core tier).
 
 Each expected value is written here with scalar `math` formulas straight from
-controller_fmu/README.md and ../shared/paper/NOTES.md, not from core.py. The test puts the
+controller_fmu/README.md (the team's reading of the paper), not from core.py. The test puts the
 Controller into a chosen state and compares what its public API returns
 (Controller.evaluate -> ControlOutput, Controller.derivative) with those formulas:
 

@@ -120,8 +120,8 @@ def test_bad_input_is_refused_with_the_parameter_named():
 def test_cli_prints_a_verdict_per_case(capsys):
     assert main(["feasibility", "campaigns/flight_rotor_loss.toml"]) == 0
     out = capsys.readouterr().out
-    assert "rho_r_1 = 0.8: feasible yes" in out
-    assert "rho_r_1 = 0.5: feasible no: yaw from t = 0.000 s" in out
+    assert "rho_r_1 = 0.8: exact tracking fits" in out
+    assert "rho_r_1 = 0.5: exact tracking does not fit: yaw from t = 0.000 s" in out
     assert main(["feasibility", "campaigns/rho_severity.toml"]) == 2  # the paper's channel plant
 
 
@@ -139,7 +139,7 @@ def test_cli_writes_each_case_as_it_is_done_and_keeps_them_on_ctrl_c(capsys, mon
     monkeypatch.setattr(F, "check_start_values", interrupted_third)
     assert main(["feasibility", "campaigns/flight_rotor_loss.toml"]) == 130
     out, err = capsys.readouterr()
-    assert "rho_r_1 = 1.0: feasible yes" in out and "rho_r_1 = 0.9: feasible yes" in out
+    assert "rho_r_1 = 1.0: exact tracking fits" in out and "rho_r_1 = 0.9: exact tracking fits" in out
     assert "rho_r_1 = 0.8" not in out
     assert "feasibility: case 1/8 (rho_r_1 = 1.0) in " in err and "case 2/8 (rho_r_1 = 0.9)" in err
     assert "interrupted" in err

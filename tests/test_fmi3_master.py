@@ -52,7 +52,7 @@ def test_open_instance_picks_the_class_by_fmi_version(fmus):
 
 @pytest.mark.parametrize("trigger", ["event", "time"])
 def test_master_runs_the_fmi3_pair_bit_for_bit_as_the_fmi2_pair(fmus, trigger):
-    """1 s of the paper scenario at 1 ms, every output of both FMUs (83 columns: the plant's states,
+    """1 s of the paper scenario at 1 ms, every output of both FMUs (100 columns: the plant's states,
     faulted inputs, the controller's outputs, Boolean event_i and Integer n_tx_i). Same cores, same
     arithmetic, same call order, so equality and not a tolerance."""
     sc = Scenario(t_stop=1.0, h=0.001, controller={"trigger": trigger})

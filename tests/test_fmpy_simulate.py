@@ -163,9 +163,14 @@ def test_fmpy_samples_feedthrough_outputs_before_the_next_input(fmu_dir, closed_
     assert np.any(np.abs(fmpy_run["tau_phi"][1:] - res["controller.tau_phi"][1:]) > 1e-6)
 
 
-def test_example_input_file(fmu_dir):
-    """examples/controller_inputs.csv: the controller's inputs on the 1 ms grid over 1 s."""
+def test_example_input_file(fmu_dir, closed_loop_csv):
+    """examples/controller_inputs.csv: the controller's inputs on the 1 ms grid over 1 s, as the
+    closed loop gives them today (a stale file once differed by 2.4e-4 in theta_dot)."""
     table = read_csv(str(EXAMPLE_CSV))
+    fresh = read_csv(str(closed_loop_csv[0]))
+    assert table.dtype.names == fresh.dtype.names
+    for n in table.dtype.names:
+        assert np.max(np.abs(table[n] - fresh[n])) <= 1e-9, f"{n}: regenerate {EXAMPLE_CSV} (examples/README.md)"
     ins, _ = controller_io(fmu_dir / "EventTriggeredController.fmu")
     assert list(table.dtype.names) == ["time"] + ins
     assert np.array_equal(table["time"], H * np.arange(1001))

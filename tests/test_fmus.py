@@ -31,6 +31,11 @@ def test_fmu_passes_fmpy_validation_with_units(fmu_dir, spec):
     probe = "tau_T"
     assert by_name[probe].unit == "N"
     assert float(md.defaultExperiment.stepSize) == pytest.approx(0.001)
+    # README, "The FMUs' interfaces": every variable is described, every Real has a unit but the
+    # deprecated torque_max, which bounds N and N m alike
+    assert [v.name for v in md.modelVariables if not v.description] == []
+    assert [v.name for v in md.modelVariables if v.type == "Real" and not v.unit] == (
+        ["torque_max"] if spec is PLANT else [])
 
 
 @pytest.fixture(scope="module")

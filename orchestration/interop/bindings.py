@@ -21,11 +21,12 @@ from ..study.start_values import check_core_values
 ARCHIVE_STEM = "QuadrotorClosedLoop"
 
 
-def default_archive(suffix: str, profile: str = "paper", fmi: int = 2) -> Path:
-    """fmus/QuadrotorClosedLoop[_PROFILE][_fmi3]SUFFIX: the paper profile keeps the plain name,
-    so that archives of different profiles do not overwrite each other."""
+def default_archive(suffix: str, profile: str = "paper", fmi: int = 2, folder: Path | str = "fmus") -> Path:
+    """folder/QuadrotorClosedLoop[_PROFILE][_fmi3]SUFFIX, folder the one the FMUs are built in: the
+    paper profile keeps the plain name, so that archives of different profiles do not overwrite
+    each other."""
     tags = ("" if profile == "paper" else f"_{profile}") + ("_fmi3" if fmi == 3 else "")
-    return Path("fmus") / f"{ARCHIVE_STEM}{tags}{suffix}"
+    return Path(folder) / f"{ARCHIVE_STEM}{tags}{suffix}"
 
 
 def check_step(h: float) -> None:

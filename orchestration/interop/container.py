@@ -79,7 +79,7 @@ def _start_literal(value) -> str:
 def build_closed_loop_fmu(dest: Path | str | None = None, *, fmu_dir: Path | str = "fmus",
                           scenario: Optional[Scenario] = None, fmi: int = 2) -> Path:
     """Build (when missing or stale) the two FMUs into fmu_dir, then the container FMU at dest
-    (default: default_archive(".fmu", scenario.profile, fmi)).
+    (default: default_archive(".fmu", scenario.profile, fmi, fmu_dir), next to the FMUs).
 
     scenario: the start values of the embedded FMUs (default Scenario(), the paper's loop; an
     orchestration.study.profiles.scenario for another profile), on top of the controller's
@@ -100,7 +100,7 @@ def build_closed_loop_fmu(dest: Path | str | None = None, *, fmu_dir: Path | str
     sc = scenario or Scenario()
     check_step(sc.h)
     paths = pair_paths(fmu_dir, fmi)  # refuses an fmi other than 2 or 3
-    dest = Path(dest) if dest is not None else default_archive(".fmu", sc.profile, fmi)
+    dest = Path(dest) if dest is not None else default_archive(".fmu", sc.profile, fmi, fmu_dir)
     params = scenario_parameters(sc)
     start = {name: bind(name, path, read_variables(name, path), params[name]) for name, path in paths.items()}
     files = {name: path.name for name, path in paths.items()}
@@ -169,8 +169,8 @@ def register(subparsers) -> None:
     c.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="start value override, e.g. --set plant.rho_r_1=0.7 (repeatable)")
     c.add_argument("--dest", default=None,
-                   help=f"output FMU (default {default_archive('[_PROFILE][_fmi3].fmu')}: the profile's name "
-                        "except for paper, _fmi3 with --fmi 3)")
+                   help=f"output FMU (default {default_archive('[_PROFILE][_fmi3].fmu', folder='FMU_DIR')}, in "
+                        "--fmu-dir: the profile's name except for paper, _fmi3 with --fmi 3)")
     c.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="FMI version of the container and the pair it embeds (default 2)")
     c.set_defaults(func=cmd_build_container)

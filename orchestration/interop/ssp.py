@@ -82,7 +82,6 @@ NS = {
 for _p, _u in NS.items():
     ET.register_namespace(_p, _u)
 
-DEFAULT_SSP = default_archive(".ssp")
 SYSTEM_NAME = ARCHIVE_STEM
 FMU_MIME = "application/x-fmu-sharedlibrary"
 OSP_ANNOTATION = "com.opensimulationplatform"
@@ -119,7 +118,7 @@ def _parse_bool(text) -> bool:
     raise ValueError(f"{text!r} is not an xs:boolean literal")
 
 
-def export_ssp(path: Path | str = DEFAULT_SSP, *, fmu_dir: Path | str = "fmus", t_stop: float = 20.0,
+def export_ssp(path: Path | str | None = None, *, fmu_dir: Path | str = "fmus", t_stop: float = 20.0,
                h: float = 0.001, t_start: float = 0.0, scenario: Optional[Scenario] = None,
                build_missing: bool = True, fmi: int = 2) -> Path:
     """Write the closed loop of the paper's scenario as an SSP 1.0 archive and return its path.
@@ -130,9 +129,10 @@ def export_ssp(path: Path | str = DEFAULT_SSP, *, fmu_dir: Path | str = "fmus", 
     as they are), and the array variables, which repeat scalars, get no connector (docs/FMI3.md).
 
     The FMUs are taken from fmu_dir (built there first when missing or stale, unless
-    build_missing is false). `scenario` supplies the parameter overrides (plant/controller);
+    build_missing is false); path defaults to fmu_dir/QuadrotorClosedLoop[_PROFILE][_fmi3].ssp. `scenario` supplies the parameter overrides (plant/controller);
     its t_stop/h/coupling are not used (t_stop and h are arguments here)."""
     check_step(h)
+    path = path if path is not None else default_archive(".ssp", (scenario or Scenario()).profile, fmi, fmu_dir)
     if not (math.isfinite(t_stop) and t_stop > t_start):
         raise ValueError(f"stop time {t_stop!r} s must be finite and > start time {t_start!r} s")
     from ..fmi.build3 import pair_paths
@@ -472,8 +472,8 @@ def register(subparsers) -> None:
         description="Write the closed loop (both FMUs, their connections and the scenario's "
                     "parameters: plant form=channel, controller internal_reference=true) as an SSP 1.0 archive.")
     p.add_argument("--output", "-o", default=None,
-                   help=f"archive to write (default {default_archive('[_PROFILE][_fmi3].ssp')}: the profile's "
-                        "name except for paper, _fmi3 with --fmi 3)")
+                   help=f"archive to write (default {default_archive('[_PROFILE][_fmi3].ssp', folder='FMU_DIR')}, in "
+                        "--fmu-dir: the profile's name except for paper, _fmi3 with --fmi 3)")
     p.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="FMI version of the embedded pair: 2.0 (NAME.fmu, default) or 3.0 (NAME_fmi3.fmu)")
     # the global `quadfmu --fmu-dir DIR export-ssp` works too: SUPPRESS keeps this one from resetting it
@@ -497,7 +497,7 @@ def _cmd_export_ssp(args) -> int:
 
     plant, controller = parse_overrides(args.set)
     sc = scenario(args.profile, h=args.step, plant=plant, controller=controller)
-    output = args.output or default_archive(".ssp", args.profile, int(args.fmi))
+    output = args.output or default_archive(".ssp", args.profile, int(args.fmi), args.fmu_dir)
     path = export_ssp(output, fmu_dir=args.fmu_dir, t_stop=args.stop_time, h=sc.h, scenario=sc, fmi=int(args.fmi))
     print(f"wrote {path}")
     return 0

@@ -413,15 +413,15 @@ def cmd_feasibility(args) -> int:
         print(json.dumps(list(rows), indent=1, default=float))
         return 0
     print(f"campaign {spec.name}: necessary condition for exact tracking (a lower bound on the demand; "
-          f"'yes' promises nothing)", flush=True)
+          f"'fits' promises nothing)", flush=True)
     for row in rows:  # each case as it is done, so an interrupted run keeps the cases it finished
         axes = _axes_text({ax.name: row[ax.name] for ax in spec.axes})
         forced = {k: v for k, v in row["least_error"].items() if v > 0}
         forced_s = ", ".join(f"{k} >= {v:.3g} {'m' if k == 'thrust' else 'rad'}" for k, v in forced.items())
         if row["feasible"]:
-            print(f"  {axes}: feasible yes (least rotor slack {row['least_slack']:.3f} N)")
+            print(f"  {axes}: exact tracking fits (least rotor slack {row['least_slack']:.3f} N)")
         else:
-            print(f"  {axes}: feasible no: {row['channel']} from t = {row['first_t']:.3f} s, short by at most "
+            print(f"  {axes}: exact tracking does not fit: {row['channel']} from t = {row['first_t']:.3f} s, short by at most "
                   f"{row['worst_shortfall']:.3g} {row['unit']}, {100 * row['fraction']:.0f} % of the instants; "
                   f"after t_settle {'fits' if row['feasible_after_settle'] else 'does not fit'}; "
                   f"forced error {forced_s or '~0'}")
