@@ -355,6 +355,30 @@ def test_pythonfmu3_clock_call_aborts_the_host(fmus):
     assert r.returncode == -6, (r.returncode, r.stderr[-500:])
 
 
+def test_pythonfmu3_get_with_too_many_values_kills_the_host(fmus):
+    """docs/FMI3.md: pythonfmu3 0.3.4's getters read nValues items from the slave's list without
+    checking its length, and the slave never sees nValues: an fmi3GetBoolean of one scalar with
+    nValues 3 is a SIGSEGV. Pinned so that a pythonfmu3 that checks it is noticed."""
+    r = _run_script(f"""
+        import ctypes
+        from fmpy import extract, read_model_description
+        from fmpy.fmi3 import FMU3Slave, fmi3ValueReference, fmi3Boolean
+        path = {str(fmus[CONTROLLER.model_name, 3])!r}
+        md = read_model_description(path)
+        s = FMU3Slave(guid=md.guid, unzipDirectory=extract(path),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")
+        s.instantiate(); s.enterInitializationMode(); s.exitInitializationMode()
+        vr = (fmi3ValueReference * 1)(next(v.valueReference for v in md.modelVariables if v.name == "event_1"))
+        out = (fmi3Boolean * 8)()
+        s.fmi3GetBoolean(s.component, vr, 1, out, 1)
+        print("one value", flush=True)
+        s.fmi3GetBoolean(s.component, vr, 1, out, 3)
+        print("returned", flush=True)
+    """)
+    assert "one value" in r.stdout and "returned" not in r.stdout, (r.stdout, r.stderr[-500:])
+    assert r.returncode == -11, (r.returncode, r.stderr[-500:])
+
+
 def test_cli_build_fmi3_writes_only_the_fmi3_fmus(tmp_path):
     r = subprocess.run([sys.executable, "-m", "orchestration.cli", "--fmu-dir", str(tmp_path), "build", "--fmi", "3"],
                        capture_output=True, text=True, timeout=300, cwd=ROOT)

@@ -7,7 +7,11 @@ in the middle of a communication point: after the inputs of t_k were set and the
 """
 from __future__ import annotations
 
+import signal
 import struct
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
@@ -266,6 +270,41 @@ def test_container_is_the_jacobi_loop(container_run, fmu_dir):
     # carries to ~5e-13 over 1 s. 1e-9 leaves room for that, and is 1e6 below the Gauss-Seidel gap.
     assert np.abs(got - master("jacobi")).max() < 1e-9
     assert np.abs(got - master("gauss-seidel")).max() > 1e-3
+
+
+def _host(fmu, body: str) -> subprocess.CompletedProcess:
+    """A plain fmpy host in its own process (a crash is its signal): instantiates and initializes
+    `fmu`, then runs `body` with `s` the FMU2Slave and `vr` its value references by name."""
+    code = textwrap.dedent(f"""
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        md = read_model_description({str(fmu)!r})
+        s = FMU2Slave(guid=md.guid, unzipDirectory=extract({str(fmu)!r}),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")
+        vr = {{v.name: v.valueReference for v in md.modelVariables}}
+        s.instantiate(); s.setupExperiment(startTime=0.0); s.enterInitializationMode(); s.exitInitializationMode()
+        print("ready", flush=True)
+    """) + textwrap.dedent(body)
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+
+
+def test_container_limits_of_the_toolbox_binary(container):
+    """README, "What the container does not check": fmu-manipulation-toolbox 2.0's container binary
+    (not our code) dies on a value reference it does not have, and takes h = 0 as a step. Pinned,
+    so that a toolbox that checks them is noticed and the README updated."""
+    r = _host(container, """
+        s.getReal([99999])
+        print("returned", flush=True)
+    """)
+    assert "ready" in r.stdout and "returned" not in r.stdout
+    assert r.returncode == -signal.SIGSEGV, (r.returncode, r.stderr[-500:])
+    r = _host(container, """
+        z = vr["plant.z"]
+        before = s.getReal([z])
+        s.doStep(0.0, 0.0)  # fmpy raises on any status but OK
+        print("ok", s.getReal([z]) == before, flush=True)
+    """)
+    assert r.returncode == 0 and "ok True" in r.stdout, (r.returncode, r.stderr[-500:])
 
 
 @pytest.fixture(scope="module")
