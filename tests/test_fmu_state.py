@@ -288,6 +288,32 @@ def _host(fmu, body: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
 
 
+def test_container_parameters_reach_the_embedded_fmus(flight_container, fmu_dir):
+    """Every parameter of both FMUs is a container parameter (plant.NAME, controller.NAME; not
+    controller.internal_reference), with the profile's start values, Strings as the value itself
+    (the toolbox writes "&#10;rotors"). A host's value goes to the embedded FMU: a valid one
+    changes the run, one out of range is refused at fmi2ExitInitializationMode with the FMU's
+    reason, where it was ignored before the parameters were exposed."""
+    from fmpy import simulate_fmu
+    from fmpy.fmi1 import FMICallException
+    from orchestration.study.profiles import scenario
+    md = read_model_description(str(flight_container))
+    starts = {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}
+    own = {f"{comp}.{v.name}" for comp, spec in (("plant", PLANT), ("controller", CONTROLLER))
+           for v in read_model_description(str(fmu_path(spec, fmu_dir))).modelVariables if v.causality == "parameter"}
+    assert set(starts) == own - {"controller.internal_reference"}
+    sc = scenario("flight")
+    assert starts["plant.actuation"] == "rotors" and starts["controller.attitude_reference"] == "split"
+    assert float(starts["controller.s2_1"]) == sc.controller["s2_1"]
+    assert float(starts["plant.rho_r_1"]) == sc.plant_parameters()["rho_r_1"]
+    base = simulate_fmu(str(flight_container), stop_time=0.5)
+    other = simulate_fmu(str(flight_container), stop_time=0.5, start_values={"controller.s2_1": 0.5})
+    assert np.abs(other["plant.phi"] - base["plant.phi"]).max() > 1e-6
+    with pytest.raises(FMICallException) as e:
+        simulate_fmu(str(flight_container), stop_time=0.5, start_values={"controller.mu_1": 2.0})
+    assert e.value.function == "fmi2ExitInitializationMode" and e.value.status == 3  # fmi2Error
+
+
 def test_container_limits_of_the_toolbox_binary(container):
     """README, "What the container does not check": fmu-manipulation-toolbox 2.0's container binary
     (not our code) dies on a value reference it does not have, and takes h = 0 as a step. Pinned,

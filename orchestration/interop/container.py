@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 import shutil
 import tempfile
+import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
@@ -42,6 +43,8 @@ ROTOR_OUTPUTS = ("f_1", "f_2", "f_3", "f_4", "mixer_saturated")
 # the controller's reference inputs: unconnected, the controller makes the reference itself
 REFERENCE_INPUTS = tuple(f"{n}{d}" for d in ("", "_dot") for n in ("psi_d", "z_d", "x_d", "y_d"))
 COUPLING = "jacobi"  # what the container does, in orchestration.fmi.master's terms
+# the one embedded parameter not exposed: the container has no reference inputs of its own
+HIDDEN = ("controller", "internal_reference")
 
 
 @contextmanager
@@ -87,7 +90,9 @@ def build_closed_loop_fmu(dest: Path | str | None = None, *, fmu_dir: Path | str
     anything is built (orchestration/interop/bindings.py). fmi: 2 embeds the FMI 2.0 pair in an
     FMI 2.0 container, 3 the FMI 3.0 pair in an FMI 3.0 one. Outputs: plant.<state> for the 12
     states, controller.<name> for CONTROLLER_OUTPUTS and, on a rotor plant, plant.<name> for
-    ROTOR_OUTPUTS.
+    ROTOR_OUTPUTS. Parameters (FMI 2.0): every parameter of both FMUs as plant.<name> and
+    controller.<name>, but controller.internal_reference, with these start values; a host's value
+    goes to the embedded FMU, which checks it at fmi2ExitInitializationMode.
     """
     from ..fmi.build3 import pair_paths
 
@@ -102,8 +107,13 @@ def build_closed_loop_fmu(dest: Path | str | None = None, *, fmu_dir: Path | str
     paths = pair_paths(fmu_dir, fmi)  # refuses an fmi other than 2 or 3
     dest = Path(dest) if dest is not None else default_archive(".fmu", sc.profile, fmi, fmu_dir)
     params = scenario_parameters(sc)
-    start = {name: bind(name, path, read_variables(name, path), params[name]) for name, path in paths.items()}
+    variables = {name: read_variables(name, path) for name, path in paths.items()}
+    start = {name: bind(name, path, variables[name], params[name]) for name, path in paths.items()}
     files = {name: path.name for name, path in paths.items()}
+    # FMI 2.0 only: the toolbox's FMI 3.0 container takes a host's value of an exposed parameter
+    # and never passes it on (measured: mu_1 = 2 ran, s2_1 = 0.5 changed nothing)
+    exposed = {name: [v for v, mv in variables[name].items()
+                      if fmi == 2 and mv.causality == "parameter" and (name, v) != HIDDEN] for name in paths}
 
     stage = Path(tempfile.mkdtemp(prefix="quadfmu_container_"))
     try:
@@ -111,17 +121,17 @@ def build_closed_loop_fmu(dest: Path | str | None = None, *, fmu_dir: Path | str
         for path in paths.values():
             shutil.copy2(path, stage / path.name)
         with _expected_warnings_to_debug():
-            box = _assemble(FMUContainer(dest.stem, stage, fmi_version=fmi), files, start, sc)
+            box = _assemble(FMUContainer(dest.stem, stage, fmi_version=fmi), files, start, exposed, sc)
             box.make_fmu(f"{dest.stem}.fmu", step_size=sc.h)  # parallel (Jacobi), mono-thread
         with atomic_path(dest) as tmp:  # the stage may be on another file system: copy, then rename
-            shutil.copyfile(stage / f"{dest.stem}.fmu", tmp)
+            _copy_with_plain_string_starts(stage / f"{dest.stem}.fmu", tmp)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return dest
 
 
-def _assemble(box, files: dict, start: dict, sc: Scenario):
-    """The container's configuration: links, start values, outputs."""
+def _assemble(box, files: dict, start: dict, exposed: dict, sc: Scenario):
+    """The container's configuration: links, start values, the exposed parameters, outputs."""
     box.get_fmu(files["plant"])  # first: initialized first (see the module docstring)
     box.get_fmu(files["controller"])
     for conn in CONNECTIONS:
@@ -130,11 +140,26 @@ def _assemble(box, files: dict, start: dict, sc: Scenario):
     for comp in ("plant", "controller"):
         for name, value in start[comp].items():
             box.add_start_value(files[comp], name, _start_literal(value))
+        for name in exposed[comp]:  # a host's start value reaches the embedded FMU, which checks it
+            box.add_input(f"{comp}.{name}", files[comp], name)
     for s in STATES + (ROTOR_OUTPUTS if sc.has_rotors else ()):
         box.add_output(files["plant"], s, f"plant.{s}")
     for o in CONTROLLER_OUTPUTS:
         box.add_output(files["controller"], o, f"controller.{o}")
     return box
+
+
+def _copy_with_plain_string_starts(built: Path, dest: Path) -> None:
+    """Copy the built container, with the start of each String parameter in its modelDescription
+    as the value itself: the toolbox writes it in the form of its own configuration file, after a
+    newline ("&#10;rotors"; FMI 3.0: <Start value=...>), which a host would show, and set back, as
+    the default."""
+    with zipfile.ZipFile(built) as src, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'start="&#10;', b'start="').replace(b'<Start value="&#10;', b'<Start value="')
+            out.writestr(item, data)
 
 
 def cmd_build_container(args) -> int:
