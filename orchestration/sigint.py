@@ -47,12 +47,27 @@ def _unraisable(unraisable) -> None:
     sys.__unraisablehook__(unraisable)
 
 
+def _terminate(signum, frame):
+    """SIGTERM does what a Ctrl-C does at this moment (whichever SIGINT handler is in place: this
+    module's, or a run's that stops after the current step), so that temporary files, worker
+    processes and FMU instances are cleaned up as on Ctrl-C and the command exits with 130."""
+    h = signal.getsignal(signal.SIGINT)
+    if callable(h):
+        h(signal.SIGINT, frame)
+    else:  # SIGINT ignored or default: terminate as if this handler were not there
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        signal.raise_signal(signal.SIGTERM)
+
+
 def install() -> None:
     """Use `handler` for SIGINT where Python's default handler is in place (not when ignored),
-    and keep the KeyboardInterrupt that C code drops from printing a traceback."""
+    keep the KeyboardInterrupt that C code drops from printing a traceback, and let SIGTERM
+    (where it has its default action) take the Ctrl-C path."""
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         signal.signal(signal.SIGINT, handler)
         sys.unraisablehook = _unraisable
+    if signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _terminate)
 
 
 def is_default(h) -> bool:

@@ -192,6 +192,48 @@ def test_sigint_at_a_random_time_during_simulate(fmu_dir, tmp_path):
         assert list(res["time"]) == pytest.approx([k * h for k in range(n)], abs=1e-12)
 
 
+def test_sigterm_during_simulate_is_a_ctrl_c(fmu_dir, tmp_path):
+    """SIGTERM (a scheduler's or `kill`'s stop) takes the Ctrl-C path: the run stops after its step,
+    the rows recorded are kept in result_partial.csv, no temporary file is left, exit 130."""
+    out = tmp_path / "out"
+    p = subprocess.Popen([QUADFMU, "--fmu-dir", str(fmu_dir), "simulate", "--stop-time", "20", "--no-plots",
+                          "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for line in p.stderr:
+        if "event-triggered:" in line:
+            break
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 130 and "Traceback" not in err, err[-2000:]
+    assert sorted(f.name for f in out.iterdir()) == ["result_partial.csv"]
+
+
+def test_sigint_during_spread_stops_its_workers(fmu_dir, tmp_path):
+    """Ctrl-C reaches the whole process group: spread's workers ignore it and the command stops
+    them, so it ends within a few seconds with exit 130, no worker traceback, no process left and
+    no result. At 0.5 s the command is still importing (the Ctrl-C is recorded and acted on before
+    any run starts); at 3 s runs are under way. Before: the early one let every run finish and
+    write spread.json, and each worker printed a KeyboardInterrupt traceback."""
+    for delay in (0.5, 3.0):
+        out = tmp_path / f"spread{delay}"
+        p = subprocess.Popen([QUADFMU, "--fmu-dir", str(fmu_dir), "spread", "--profile", "flight", "--runs", "4",
+                              "-o", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             preexec_fn=_sigint_as_from_a_terminal, start_new_session=True)
+        time.sleep(delay)
+        t_signal = time.monotonic()
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+        waited = time.monotonic() - t_signal
+        assert p.returncode == 130 and "Traceback" not in err, (delay, err[-2000:])
+        assert waited < 5.0, (delay, waited)
+        assert not list(out.rglob("spread.json")), delay
+        for _ in range(50):  # multiprocessing's resource tracker exits once it sees its parent gone
+            left = subprocess.run(["pgrep", "-a", "-s", str(p.pid)], capture_output=True, text=True).stdout
+            if not left:
+                break
+            time.sleep(0.1)
+        assert left == "", (delay, left)
+
+
 def test_sigint_while_the_command_starts(fmu_dir, tmp_path):
     """SIGINT at instants spread over the start of the command (the console script's imports,
     the parser, the first FMU instantiation: about 0.4 to 1 s on this machine): each try exits

@@ -226,6 +226,30 @@ def test_is_stale_after_edit(toys):
     assert is_stale(fmu.with_name("missing.fmu"), [pkg, FMU_COMMON])
 
 
+def test_a_build_that_fails_midway_leaves_the_old_fmu_and_no_temporary_file(toys, tmp_path):
+    """The post-processing writes under a private temporary name and renames when complete: a
+    build interrupted there (here: its transform raises, as a Ctrl-C would) leaves the FMU under
+    the final name as it was, and nothing else. Before, pythonfmu wrote the raw FMU to the final
+    name and the rewrite used a fixed X.fmu.tmp: an interrupted build left an unreadable or
+    unprocessed FMU there, and two builds at once read each other's half-written .tmp."""
+    from orchestration.fmi.fmubuild import _rewrite_zip
+    _, fmu = toys["B"]
+    dest = tmp_path / "B.fmu"
+    dest.write_bytes(fmu.read_bytes())
+    before = dest.read_bytes()
+
+    def interrupted(xml: bytes) -> bytes:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _rewrite_zip(fmu, dest, interrupted, extra={})
+    assert dest.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["B.fmu"]
+    _rewrite_zip(fmu, dest, lambda xml: xml, extra={"x.txt": "1\n"})
+    assert zipfile.ZipFile(dest).read("x.txt") == b"1\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["B.fmu"]
+
+
 # --------------------------------------------------------------------------------------------
 # What pythonfmu 0.7's C++ layer does with an exception, and how fmu_common.errors.FmiGuard
 # keeps the host alive (read in PySlaveInstance.cpp: handle_py_exception -> cleanPyObject()

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
 
-from .. import __version__
+from .. import __version__, sigint
 from .fmubuild import build_fmu, is_stale
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (or site-packages) holding plant_fmu/
@@ -72,6 +72,7 @@ def build(folder: Path | str = DEFAULT_FMU_DIR, *, force: bool = False, log=None
     for spec in SPECS + tuple(s for p in dict.fromkeys(profiles) for s in profiled_specs(p)):
         path = fmu_path(spec, folder)
         if force or not path.exists() or is_stale(path, spec.packages):
+            sigint.raise_if_pending()  # a Ctrl-C during the last build's imports: stop before the next
             (log or logger.info)(f"building {path}")
             build_fmu(model_name=spec.model_name, adapter=spec.adapter, packages=spec.packages,
                       dest_dir=folder, description=spec.description,

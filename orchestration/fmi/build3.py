@@ -7,7 +7,7 @@ import logging
 from pathlib import Path
 from typing import Sequence
 
-from .. import __version__
+from .. import __version__, sigint
 from .build import CONTROLLER, DEFAULT_FMU_DIR, PLANT, FmuSpec, profiled_specs
 from .fmubuild3 import build_fmu3, fmu3_path, is_stale3
 
@@ -41,6 +41,7 @@ def build3(folder: Path | str = DEFAULT_FMU_DIR, *, force: bool = False, log=Non
     for spec in SPECS3 + tuple(s for p in dict.fromkeys(profiles) for s in profiled_specs(p, fmi3=True)):
         path = fmu_path3(spec, folder)
         if force or not path.exists() or is_stale3(path, spec.packages):
+            sigint.raise_if_pending()  # a Ctrl-C during the last build's imports: stop before the next
             (log or logger.info)(f"building {path}")
             build_fmu3(model_name=spec.model_name, adapter=spec.adapter, packages=spec.packages,
                        dest_dir=folder, description=spec.description,

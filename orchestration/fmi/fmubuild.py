@@ -321,6 +321,7 @@ def build_fmu(*, model_name: str, adapter: str, packages: Sequence[PathLike], de
     dest = dest_dir / f"{model_name}.fmu"
 
     stage = Path(tempfile.mkdtemp(prefix=f"fmubuild_{model_name}_"))
+    raw = stage / "out" / f"{model_name}.fmu"  # pythonfmu's FMU, post-processed into dest below
     # FmuBuilder imports the script by module name (and leaves its folder on
     # sys.path); a cached module of that name would be used instead of ours.
     sys.modules.pop(model_name, None)
@@ -336,7 +337,7 @@ def build_fmu(*, model_name: str, adapter: str, packages: Sequence[PathLike], de
             registry=_REGISTRY, pythonfmu_version=pythonfmu.__version__,
             give_back_ref=pythonfmu.__version__ in _FIND_CLASS_DECREFS_GLOBALS, exit_guard=EXIT_GUARD,
             common=shim_common("    ")))
-        FmuBuilder.build_FMU(script, dest=dest, project_files=[stage / n for n in pkg_names],
+        FmuBuilder.build_FMU(script, dest=raw, project_files=[stage / n for n in pkg_names],
                              canHandleVariableCommunicationStepSize=True,
                              canBeInstantiatedOnlyOncePerProcess=False,
                              needsExecutionTool=True)  # state flags: written by _postprocess
@@ -350,24 +351,27 @@ def build_fmu(*, model_name: str, adapter: str, packages: Sequence[PathLike], de
             can_serialize_fmu_state = bool(getattr(cls, "can_serialize_fmu_state", False))
         if can_serialize_fmu_state and not can_get_and_set_fmu_state:
             raise ValueError("canSerializeFMUstate needs canGetAndSetFMUstate")
+        _rewrite_zip(raw, dest, lambda xml: _postprocess(xml, table, description=description,
+                                                         default_experiment=default_experiment,
+                                                         author=author, version=version,
+                                                         state=(can_get_and_set_fmu_state, can_serialize_fmu_state)),
+                     extra={HASH_ARCNAME: digest + "\n"})
     finally:
         sys.modules.pop(model_name, None)
         while str(stage) in sys.path:
             sys.path.remove(str(stage))
         shutil.rmtree(stage, ignore_errors=True)
-
-    _rewrite_zip(dest, lambda xml: _postprocess(xml, table, description=description,
-                                                default_experiment=default_experiment,
-                                                author=author, version=version,
-                                                state=(can_get_and_set_fmu_state, can_serialize_fmu_state)),
-                 extra={HASH_ARCNAME: digest + "\n"})
     return dest
 
 
-def _rewrite_zip(path: Path, transform: Callable[[bytes], bytes], extra: dict) -> None:
-    # zipfile cannot replace a member in place: copy into a new archive.
-    tmp = path.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(path) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+def _rewrite_zip(src_path: Path, dest: Path, transform: Callable[[bytes], bytes], extra: dict) -> None:
+    """dest: the FMU at src_path with its modelDescription transformed and `extra` members added,
+    written under a private temporary name next to dest and renamed when complete, so that an
+    interrupted or concurrent build never leaves a partial FMU under dest's name."""
+    from ..study.results import atomic_path
+
+    with zipfile.ZipFile(src_path) as src, atomic_path(dest) as tmp, \
+            zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
         for info in src.infolist():
             if info.filename in extra:
                 continue
@@ -377,7 +381,6 @@ def _rewrite_zip(path: Path, transform: Callable[[bytes], bytes], extra: dict) -
             dst.writestr(info.filename, data)
         for name, text in extra.items():
             dst.writestr(name, text)
-    tmp.replace(path)
 
 
 # ----------------------------------------------------------------- modelDescription

@@ -178,15 +178,12 @@ def build_fmu3(*, model_name: str, adapter: str, packages: Sequence[PathLike], d
         derivatives = list(getattr(cls, "DERIVATIVES", ()))
         state = (bool(getattr(cls, "can_get_and_set_fmu_state", False)),
                  bool(getattr(cls, "can_serialize_fmu_state", False)))
-        shutil.move(str(built), dest)
+        _rewrite_zip(Path(built), dest, lambda xml: _postprocess(
+            xml, table, arrays, derivatives, description=description, default_experiment=default_experiment,
+            author=author, version=version, state=state), extra={HASH_ARCNAME: digest + "\n"})
     finally:
         shutil.rmtree(stage, ignore_errors=True)
         shutil.rmtree(out, ignore_errors=True)
-
-    _rewrite_zip(dest, lambda xml: _postprocess(xml, table, arrays, derivatives, description=description,
-                                                default_experiment=default_experiment, author=author,
-                                                version=version, state=state),
-                 extra={HASH_ARCNAME: digest + "\n"})
     return dest
 
 

@@ -14,6 +14,7 @@ import json
 import logging
 import math
 import multiprocessing
+import signal
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
@@ -23,6 +24,7 @@ import numpy as np
 
 from plant_fmu.parameters import PlantParameters
 
+from .. import sigint
 from ..fmi.master import SimulationError
 from .results import (CHANNELS, PAPER_TABLE2, SATURATION, channel_metrics, saturated_fraction,
                       write_text_atomic)
@@ -40,6 +42,12 @@ def perturbations(runs: int, eps: float, seed: int) -> np.ndarray:
     if not (math.isfinite(eps) and eps >= 0):
         raise ValueError(f"eps = {eps!r} is outside the valid range [0, inf)")
     return eps * np.random.default_rng(seed).uniform(-1.0, 1.0, size=(runs, 6))
+
+
+def _ignore_sigint() -> None:
+    """Worker initializer: the parent acts on Ctrl-C (spread), so a worker neither dies of it with
+    a traceback nor stops the run it is in by itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def run_one(base: Scenario, offset: Sequence[float], fmu_dir: str, t_settle: float, fmi: int = 2) -> dict[str, Any]:
@@ -78,7 +86,9 @@ def spread(base: Scenario, *, fmu_dir: str = "fmus", runs: int = 10, eps: float 
     scen = {tr: replace(base, controller={**base.controller, "trigger": tr}) for tr in triggers}
     ctx = multiprocessing.get_context("spawn")
     done: dict[tuple[str, int], dict] = {}
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool:
+    sigint.raise_if_pending()  # a Ctrl-C while the command imported: no run starts
+    # the workers ignore Ctrl-C (it reaches the whole process group): this process stops them
+    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx, initializer=_ignore_sigint) as pool:
         futures = {(tr, k): pool.submit(run_one, scen[tr], offsets[k], str(fmu_dir), t_settle, fmi)
                    for tr, k in jobs}
         try:
@@ -87,7 +97,12 @@ def spread(base: Scenario, *, fmu_dir: str = "fmus", runs: int = 10, eps: float 
                 log.info("spread: %s-triggered run %d of %d %s (%d of %d)", tr, k + 1, runs,
                          "finished" if done[(tr, k)]["ok"] else f"stopped: {done[(tr, k)]['why']}",
                          n, len(jobs))
+                sigint.raise_if_pending()  # one recorded while a callback or an import ran
         except KeyboardInterrupt:
+            for f in futures.values():
+                f.cancel()
+            for proc in list(getattr(pool, "_processes", {}).values()):  # the runs in progress too
+                proc.terminate()
             pool.shutdown(wait=True, cancel_futures=True)
             raise
     out: dict[str, Any] = {"profile": base.profile, "runs": runs, "eps": eps, "seed": seed,
