@@ -186,6 +186,8 @@ class ControllerParameters:
 
 def _check(name: str, value, ok: bool, valid: str) -> None:
     if not ok:
+        if valid == "finite":
+            raise ValueError(f"controller parameter {name} = {value!r} is not a finite number")
         raise ValueError(f"controller parameter {name} = {value!r} is outside the valid range {valid}")
 
 

@@ -9,6 +9,7 @@ import gc
 import json
 import logging
 import math
+import os
 import signal
 import sys
 import threading
@@ -184,7 +185,8 @@ def _table(results, sc: Scenario) -> str:
     lines.append(f"{'paper Table 2, event-trig.':28s}" + "".join(f"{v:9d}" for v in PAPER_TABLE2_ETC))
     lines.append(f"{'paper Table 2, time-trig.':28s}" + "".join(f"{PAPER_TABLE2_TTC:9d}" for _ in CHANNELS))
     for mode, met in metrics.items():
-        lines.append(f"{'max |error|, ' + mode + '-trig.':28s}" + "".join(f"{met[c]['max_abs_after']:9.4f}" for c in CHANNELS))
+        lines.append(f"{'max |error|, ' + mode + '-trig.':28s}" + "".join(  # "-": no sample in the window
+            f"{'-':>9s}" if met[c]["max_abs_after"] is None else f"{met[c]['max_abs_after']:9.4f}" for c in CHANNELS))
     lines.append("(errors in rad for phi, theta, psi and m for z, x, y)")
     sat = {m: saturated_fraction(r[0][:-1]) for m, r in results.items()} if sc.has_rotors else {}
     if any(v is not None for v in sat.values()):
@@ -325,15 +327,42 @@ def _study_table(out) -> str:
 # ---------------------------------------------------------------- argument types: the value,
 # the option (argparse adds it) and the valid range in every message
 
+def _writable_parent(p: Path) -> str | None:
+    """Why nothing can be written at p (None: it can): the nearest folder that exists is not
+    writable."""
+    existing = next((q for q in (p, *p.parents) if q.exists()), Path("."))
+    return None if os.access(existing, os.W_OK) else f"{str(existing)!r} is not writable"
+
+
 def folder(text: str, *, option: str | None = None) -> str:
-    """A folder that exists or can be created (not an existing file)."""
+    """A folder that exists or can be created (not an existing file) and can be written to."""
     p = Path(text)
     bad = next((q for q in (p, *p.parents) if q.exists() and not q.is_dir()), None)
     if bad is not None:
         msg = (f"{text!r} exists and is not a folder" if bad == p else
                f"{text!r}: its parent {str(bad)!r} exists and is not a folder")
         msg += "; give a folder, new or existing"
+    else:
+        msg = _writable_parent(p)
+        msg = None if msg is None else f"{text!r}: {msg}; give a folder you can write to"
+    if msg is not None:
         raise (argparse.ArgumentTypeError(msg) if option is None else ValueError(f"{option}: {msg}"))
+    return text
+
+
+def output_file(text: str) -> str:
+    """A file to write (-o of export-ssp, --dest of build-container): not an existing folder, in a
+    folder that exists or can be created and can be written to. Checked before the archive is
+    built, not when it is renamed into place."""
+    p = Path(text)
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is an existing folder; give the path of a file")
+    bad = next((q for q in p.parents if q.exists() and not q.is_dir()), None)
+    if bad is not None:
+        raise argparse.ArgumentTypeError(f"{text!r}: its parent {str(bad)!r} exists and is not a folder")
+    msg = _writable_parent(p.parent)
+    if msg is not None:
+        raise argparse.ArgumentTypeError(f"{text!r}: {msg}")
     return text
 
 

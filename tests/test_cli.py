@@ -264,6 +264,15 @@ def test_progress_on_stderr_and_table_on_stdout(fmu_dir, tmp_path, capsys):
     assert "transmissions, event-trig." in cap.out and "%" not in cap.out
 
 
+def test_a_run_of_one_step_has_no_errors_after_settling(fmu_dir, tmp_path, capsys):
+    """--stop-time = --step: one step, no sample in the error window; the table says "-" (it once
+    ended in a TypeError traceback after writing the CSVs)."""
+    assert main(["--fmu-dir", str(fmu_dir), "simulate", "--profile", "paper", "--stop-time", "0.001",
+                 "--no-plots", "-o", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"max \|error\|, event-trig\.\s+(-\s+){5}-", out), out
+
+
 @pytest.mark.fmu
 @pytest.mark.parametrize("flag_position", ["global", "subcommand"])
 def test_verbose_shows_the_fmu_log(fmu_dir, tmp_path, capsys, flag_position):

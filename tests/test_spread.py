@@ -18,10 +18,13 @@ def test_perturbations_are_seeded_and_bounded():
     assert not np.array_equal(a, perturbations(10, 1e-9, seed=4))
 
 
-@pytest.mark.parametrize("runs, eps", [(0, 1e-9), (2, -1.0), (2, float("nan"))])
-def test_perturbations_refuse_bad_values(runs, eps):
+@pytest.mark.parametrize("runs, eps, seed", [(0, 1e-9, 0), (2, -1.0, 0), (2, float("nan"), 0),
+                                             (10 ** 9, 1e-9, 0), (2, 1e-9, -5)])
+def test_perturbations_refuse_bad_values(runs, eps, seed):
+    """Each names the value and the valid range: a billion runs once ran out of memory with a
+    traceback, a negative seed gave numpy's "expected non-negative integer"."""
     with pytest.raises(ValueError, match="outside the valid range"):
-        perturbations(runs, eps, seed=0)
+        perturbations(runs, eps, seed=seed)
 
 
 @pytest.mark.fmu

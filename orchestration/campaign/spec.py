@@ -56,6 +56,7 @@ COMPONENTS = ("plant", "controller")
 # checks that the two agree)
 METRICS = ("max_abs_after", "rms_after", "iae", "ise", "transmissions", "min_inter_event",
            "mean_inter_event", "n_tx_final")
+MAX_SAMPLES = 100_000  # random mode: cases drawn up front (a million 20 s cases would run for weeks)
 _CAMPAIGN_KEYS = {"name", "t_stop", "h", "mode", "samples", "seed", "t_settle", "metrics", "profile"}
 _AXIS_KEYS = {"name", "targets", "values", "low", "high", "scale"}
 _NO_LIMIT = 1e300  # the modelDescription's stand-in for an infinite limit (fmu_common.tables)
@@ -217,9 +218,12 @@ def parse_spec(text: str, *, source: str = "", profile: str | None = None) -> Ca
     if mode not in MODES:
         raise ck.error(f"[campaign] mode = {mode!r} is not one of {MODES}")
     samples = ck.need(camp, "samples", (int,), "an integer", "[campaign]") if "samples" in camp else 0
-    if mode == "random" and samples < 1:
-        raise ck.error(f"[campaign] samples = {samples!r} is outside the valid range (integers >= 1) in random mode")
+    if mode == "random" and not 1 <= samples <= MAX_SAMPLES:
+        raise ck.error(f"[campaign] samples = {samples!r} is outside the valid range (integers 1 .. {MAX_SAMPLES}) "
+                       f"in random mode")
     seed = ck.need(camp, "seed", (int,), "an integer", "[campaign]") if "seed" in camp else 0
+    if not 0 <= seed < 2 ** 63:  # numpy's generators take non-negative seeds
+        raise ck.error(f"[campaign] seed = {seed!r} is outside the valid range (integers 0 .. 2**63 - 1)")
     from ..study.profiles import PROFILES, scenario
 
     prof = camp.get("profile", "paper")
@@ -286,6 +290,14 @@ def parse_spec(text: str, *, source: str = "", profile: str | None = None) -> Ca
     for comp in COMPONENTS:
         if not isinstance(base.get(comp, {}), dict):
             raise ck.error(f"[base] {comp} = {base[comp]!r} must be a table of NAME = value")
+    # what each case's run would refuse in its worker: checked here, before any case starts
+    from ..fmi.master import check_grid, check_result_size
+    from ..study.scenario import LIMITS
+    from .case import recorded
+    try:
+        check_result_size(check_grid(0.0, t_stop, h), h, len(recorded(tuple(metrics))) + len(LIMITS))
+    except ValueError as e:
+        raise ck.error(f"[campaign] t_stop = {t_stop:g} s, h = {h:g} s: {e}") from None
     sc = scenario(prof, t_stop=t_stop, h=h, plant=base.get("plant", {}), controller=base.get("controller", {}))
     return CampaignSpec(name=name, t_stop=t_stop, h=h, axes=tuple(axes), mode=mode, samples=samples,
                         seed=seed, t_settle=t_settle, metrics=tuple(metrics),
@@ -308,11 +320,12 @@ _TYPE_WORDS = {"Real": "a number", "Integer": "an integer", "Boolean": "true or 
 
 
 def fmu_parameters(fmu_paths: Mapping[str, Path | str]) -> dict[str, dict[str, Any]]:
-    """{component: {parameter name: fmpy ScalarVariable}} read from each FMU's modelDescription."""
-    from fmpy import read_model_description
+    """{component: {parameter name: fmpy ScalarVariable}} read from each FMU's modelDescription
+    (a truncated or corrupt file is named)."""
+    from ..interop.bindings import read_variables
 
-    return {comp: {v.name: v for v in read_model_description(str(path)).modelVariables
-                   if v.causality == "parameter"} for comp, path in fmu_paths.items()}
+    return {comp: {n: v for n, v in read_variables(comp, Path(path)).items() if v.causality == "parameter"}
+            for comp, path in fmu_paths.items()}
 
 
 def check_against_fmus(spec: CampaignSpec, fmu_paths: Mapping[str, Path | str]) -> list[Case]:

@@ -312,6 +312,34 @@ class InstancePool:
             inst.close()
 
 
+def check_grid(t0: float, t_stop: float, h: float) -> int:
+    """The number of steps of h from t0 to t_stop; ValueError naming the value and the valid range
+    when h is not a positive finite step or t_stop not a whole number of steps after t0."""
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
+    if not (math.isfinite(t_stop) and t_stop > t0):
+        raise ValueError(f"stop time t_stop = {t_stop!r} s must be finite and > t0 = {t0!r} s")
+    n_steps = int(round((t_stop - t0) / h))
+    if n_steps < 1 or abs(t0 + n_steps * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
+        k = max(n_steps, 1)
+        raise ValueError(f"stop time {t_stop:g} s is not a whole number of steps h = {h:g} s from t0 = {t0:g} s: "
+                         f"the valid stop times are t0 + k h, k >= 1, e.g. {t0 + k * h:.12g} s")
+    return n_steps
+
+
+def check_result_size(n_steps: int, h: float, n_columns: int) -> None:
+    """ValueError when recording n_columns variables over n_steps + 1 rows would pass
+    MAX_RESULT_BYTES, with the range of h that fits."""
+    need = 8.0 * (n_steps + 1) * n_columns
+    if need > MAX_RESULT_BYTES:
+        h_min = 8.0 * n_columns * n_steps * h / MAX_RESULT_BYTES
+        steps = str(n_steps) if n_steps < 10 ** 12 else f"{float(n_steps):.3g}"
+        raise ValueError(
+            f"step h = {h:g} s over {n_steps * h:g} s is {steps} steps; recording {n_columns} "
+            f"variables that needs {need / 1e9:.3g} GB, more than the {MAX_RESULT_BYTES / 1e9:g} GB limit: "
+            f"the valid range for this run is h >= {h_min:.3g} s (or a shorter run, or fewer variables)")
+
+
 def run(components: Sequence[Component], connections: Sequence[Connection], *, t_stop: float, h: float,
         t0: float = 0.0, record: Optional[Sequence[str]] = None,
         external: Optional[Callable[[float], Mapping[str, float]]] = None,
@@ -327,14 +355,7 @@ def run(components: Sequence[Component], connections: Sequence[Connection], *, t
     without an FMU error (a crossed limit included)."""
     if coupling not in COUPLINGS:
         raise ValueError(f"coupling = {coupling!r} is not one of {COUPLINGS}")
-    if not (math.isfinite(h) and h > 0):
-        raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
-    if not (math.isfinite(t_stop) and t_stop > t0):
-        raise ValueError(f"stop time t_stop = {t_stop!r} s must be finite and > t0 = {t0!r} s")
-    n_steps = int(round((t_stop - t0) / h))
-    if abs(t0 + n_steps * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
-        raise ValueError(f"stop time {t_stop:g} s is not a whole number of steps h = {h:g} s from t0 = {t0:g} s: "
-                         f"the valid stop times are t0 + k h, e.g. {t0 + n_steps * h:.12g} s")
+    n_steps = check_grid(t0, t_stop, h)
 
     insts: dict[str, FmuInstance] = {}
     reusable = False
@@ -418,13 +439,7 @@ def _loop(components, insts, connections, t0, h, n_steps, record, external, limi
     for c, names in rec_by_comp.items():
         for n in names:
             _type_of(insts[c], n)  # KeyError with close matches
-    need = 8.0 * (n_steps + 1) * len(columns)
-    if need > MAX_RESULT_BYTES:
-        h_min = 8.0 * len(columns) * n_steps * h / MAX_RESULT_BYTES
-        raise ValueError(
-            f"step h = {h:g} s over {n_steps * h:g} s is {n_steps} steps; recording {len(columns)} "
-            f"variables that needs {need / 1e9:.3g} GB, more than the {MAX_RESULT_BYTES / 1e9:g} GB limit: "
-            f"the valid range for this run is h >= {h_min:.3g} s (or a shorter run, or fewer variables)")
+    check_result_size(n_steps, h, len(columns))
     log.debug("%d steps of h = %g s (%s), recording %d variables", n_steps, h, coupling, len(columns))
     plan = _StepPlan(insts, order, connections, ext_keys, rec_by_comp, coupling)
     data = np.full((n_steps + 1, len(columns)), np.nan)

@@ -182,6 +182,7 @@ def register(subparsers) -> None:
     """Add `quadfmu build-container [--profile P] [--step H] [--set C.N=V] [--dest PATH] [--fmi 2|3]`
     (uses the global --fmu-dir)."""
     from ..study.profiles import PROFILES
+    from ..cli import output_file
 
     c = subparsers.add_parser("build-container",
                               help="one closed-loop FMU (plant + controller, Jacobi) that fmpy simulate can run")
@@ -193,7 +194,7 @@ def register(subparsers) -> None:
                    help="the container's internal step in s (default: the profile's, 0.001 paper, 0.005 the others)")
     c.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",
                    help="start value override, e.g. --set plant.rho_r_1=0.7 (repeatable)")
-    c.add_argument("--dest", default=None,
+    c.add_argument("--dest", default=None, type=output_file,
                    help=f"output FMU (default {default_archive('[_PROFILE][_fmi3].fmu', folder='FMU_DIR')}, in "
                         "--fmu-dir: the profile's name except for paper, _fmi3 with --fmi 3)")
     c.add_argument("--fmi", choices=("2", "3"), default="2",

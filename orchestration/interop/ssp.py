@@ -132,6 +132,9 @@ def export_ssp(path: Path | str | None = None, *, fmu_dir: Path | str = "fmus", 
     build_missing is false); path defaults to fmu_dir/QuadrotorClosedLoop[_PROFILE][_fmi3].ssp. `scenario` supplies the parameter overrides (plant/controller);
     its t_stop/h/coupling are not used (t_stop and h are arguments here)."""
     check_step(h)
+    if math.isfinite(t_stop) and t_stop > t_start:  # else refused below, by name
+        from ..fmi.master import check_grid
+        check_grid(t_start, t_stop, h)  # the fixed step a host steps with must end at stopTime
     path = path if path is not None else default_archive(".ssp", (scenario or Scenario()).profile, fmi, fmu_dir)
     if not (math.isfinite(t_stop) and t_stop > t_start):
         raise ValueError(f"stop time {t_stop!r} s must be finite and > start time {t_start!r} s")
@@ -466,12 +469,13 @@ def _libcosim_samples(observer, slave_index, reference, vtype, count):
 def register(subparsers) -> None:
     """Add the `export-ssp` subcommand to an argparse subparsers object (cli.py wires it)."""
     from ..study.profiles import PROFILES
+    from ..cli import output_file
 
     p = subparsers.add_parser(
         "export-ssp", help="write the paper's closed loop as an SSP 1.0 archive",
         description="Write the closed loop (both FMUs, their connections and the scenario's "
                     "parameters: plant form=channel, controller internal_reference=true) as an SSP 1.0 archive.")
-    p.add_argument("--output", "-o", default=None,
+    p.add_argument("--output", "-o", default=None, type=output_file,
                    help=f"archive to write (default {default_archive('[_PROFILE][_fmi3].ssp', folder='FMU_DIR')}, in "
                         "--fmu-dir: the profile's name except for paper, _fmi3 with --fmi 3)")
     p.add_argument("--fmi", choices=("2", "3"), default="2",

@@ -139,6 +139,12 @@ def scenario(name: str, *, t_stop: float = STOP_TIME, h: Optional[float] = None,
     """The Scenario of profile `name`; plant/controller override its start values by name."""
     p = profile(name)
     h = p.h if h is None else h
+    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+        raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
+    if p.vehicle is not None and h / PLANT_SUBSTEP > 2 ** 31 - 1:  # n_sub is an FMI Integer
+        raise ValueError(f"step h = {h:g} s is outside the valid range of the {name} profile, (0, "
+                         f"{(2 ** 31 - 1) * PLANT_SUBSTEP:g}] s: the plant integrates in substeps of "
+                         f"{PLANT_SUBSTEP * 1e3:g} ms, at most 2**31 - 1 of them per step")
     # paper.ssv is every default written out: nothing to override (and the paper's Scenario stays
     # the one the reproduction and its evidence were made with)
     ctrl = {} if p.controller_profile == "paper" else controller_profiles.load(p.controller_profile)

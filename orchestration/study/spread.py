@@ -32,13 +32,16 @@ from .scenario import Scenario, run_closed_loop, settle_window
 
 log = logging.getLogger(__name__)
 
+MAX_RUNS = 100_000  # runs per trigger mode (a million 20 s runs would take weeks)
 RECORD = [f"controller.v1_{i}" for i in range(1, 7)] + [f"controller.event_{i}" for i in range(1, 7)]
 
 
 def perturbations(runs: int, eps: float, seed: int) -> np.ndarray:
     """(runs, 6) offsets of eta0 [rad, m]: eps * U[-1, 1] from numpy's PCG64 with `seed`."""
-    if not (isinstance(runs, int) and runs >= 1):
-        raise ValueError(f"runs = {runs!r} is outside the valid range: integers >= 1")
+    if not (isinstance(runs, int) and 1 <= runs <= MAX_RUNS):
+        raise ValueError(f"runs = {runs!r} is outside the valid range: integers 1 .. {MAX_RUNS}")
+    if not (isinstance(seed, int) and 0 <= seed < 2 ** 63):  # numpy's generators take non-negative seeds
+        raise ValueError(f"seed = {seed!r} is outside the valid range: integers 0 .. 2**63 - 1")
     if not (math.isfinite(eps) and eps >= 0):
         raise ValueError(f"eps = {eps!r} is outside the valid range [0, inf)")
     return eps * np.random.default_rng(seed).uniform(-1.0, 1.0, size=(runs, 6))

@@ -12,8 +12,8 @@ Q = ["quadfmu", "--fmu-dir", "{FMU_DIR}"]
 SPEC = """
 [campaign]
 name = "probe"
-t_stop = 1.0
-h = 0.001
+t_stop = {t_stop}
+h = {h}
 {extra}
 [[vary]]
 name = "{axis}"
@@ -23,8 +23,8 @@ values = {values}
 
 
 def _spec_case(name, what, expect, *, targets='["controller.mu_*"]', values="[0.3]", axis="mu", extra="",
-               args=(), spec_error=True, timeout=120.0):
-    text = SPEC.format(extra=extra, axis=axis, targets=targets, values=values)
+               args=(), spec_error=True, timeout=120.0, t_stop="1.0", h="0.001"):
+    text = SPEC.format(extra=extra, axis=axis, targets=targets, values=values, t_stop=t_stop, h=h)
     code = f"""
 spec = TMP / "probe.toml"
 spec.write_text({text!r})
@@ -37,6 +37,18 @@ os.execv(str(exe), argv)
 
 
 CASES = [
+    _spec_case("step_not_dividing_the_run", "h = 0.3 s with t_stop = 1 s (each case's run would refuse it)",
+               r"\[campaign\] t_stop = 1 s, h = 0\.3 s: stop time 1 s is not a whole number of steps h = 0\.3 s",
+               h="0.3"),
+    _spec_case("step_too_small_for_memory", "h = 1e-9 s (each case's result would need 192 GB)",
+               r"\[campaign\] t_stop = 1 s, h = 1e-09 s: .*more than the 2 GB limit: the valid range for this run "
+               r"is h >= ", h="1e-9"),
+    _spec_case("too_many_random_samples", "samples = 100000000 in random mode (drawn up front)",
+               r"\[campaign\] samples = 100000000 is outside the valid range \(integers 1 \.\. 100000\)",
+               extra='mode = "random"\nsamples = 100000000', values="[0.3, 0.4]"),
+    _spec_case("negative_seed", "seed = -1 in random mode",
+               r"\[campaign\] seed = -1 is outside the valid range \(integers 0 \.\. 2\*\*63 - 1\)",
+               extra='mode = "random"\nsamples = 2\nseed = -1', values="[0.3, 0.4]"),
     _spec_case("unknown_target", "a target the controller FMU does not have (controller.nosuch_param)",
                r"\[\[vary\]\] #1 \('p'\) target 'controller\.nosuch_param': controller\.nosuch_param is not a "
                r"parameter of the controller FMU \(EventTriggeredController\.fmu\)",

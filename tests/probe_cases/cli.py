@@ -91,7 +91,7 @@ sys.exit(main(["--fmu-dir", str(FMU_DIR), "campaign", str(spec), "--quiet"]))
          timeout=60),
     Case("step_not_dividing", "quadfmu simulate --stop-time 1 --step 0.3",
          NO_TB + r".*error: stop time 1 s is not a whole number of steps h = 0\.3 s from t0 = 0 s: "
-         r"the valid stop times are t0 \+ k h, e\.g\. 0\.9 s",
+         r"the valid stop times are t0 \+ k h, k >= 1, e\.g\. 0\.9 s",
          argv=Q + ["simulate", "--stop-time", "1", "--step", "0.3", "--quiet", "-o", "{TMP}/out"], exit_codes=[2]),
     # at h = 5 ms the event-triggered run tips over at t = 0.06 s, the time-triggered one only at 0.065 s
     Case("event_run_diverges", "the event-triggered run diverges; the time-triggered one must still report",
@@ -115,6 +115,12 @@ sys.exit(main(["--fmu-dir", str(bad), "simulate", "--stop-time", "0.01", "--quie
          code=CORRUPT + """
 sys.exit(main(["--fmu-dir", str(bad), "export-ssp", "-o", str(TMP / "x.ssp")]))
 """, exit_codes=[2]),
+    Case("corrupt_fmu_campaign", "quadfmu --fmu-dir DIR campaign SPEC, DIR holding a corrupt FMU (a traceback before)",
+         NO_TB + r".*error: FMU file \S*/bad/QuadrotorPlant\.fmu of component 'plant' is not a readable FMU",
+         code=CORRUPT + """
+sys.exit(main(["--fmu-dir", str(bad), "campaign", str(Path(os.environ["QUADFMU_PROBE_ROOT"]) / "campaigns" / "rho_severity.toml"), "--max-cases", "1",
+               "-o", str(TMP / "out")]))
+""", exit_codes=[2]),
     _refused_start_value("export_ssp", ["export-ssp", "--profile", "flight", "--set", "controller.mu_1=5", "-o"],
                          r"controller parameter mu_1 = 5\.0 is outside the valid range \(0, 1\)"),
     _refused_start_value("build_container", ["build-container", "--profile", "flight", "--set", "plant.rho_r_1=1.5",
@@ -127,6 +133,24 @@ sys.exit(main(["--fmu-dir", str(bad), "export-ssp", "-o", str(TMP / "x.ssp")]))
     Case("build_container_bad_step", "quadfmu build-container --step 0",
          NO_TB + r".*error: step h = 0\.0 s is outside the valid range \(0, inf\)",
          argv=Q + ["build-container", "--step", "0", "--dest", "{TMP}/c.fmu"], exit_codes=[2]),
+    Case("rotor_profile_step_inf", "quadfmu build-container --profile x500 --step inf (its plant's substeps "
+         "come from h: an OverflowError traceback before)",
+         NO_TB + r".*error: step h = inf s is outside the valid range \(0, inf\)",
+         argv=Q + ["build-container", "--profile", "x500", "--step", "inf", "--dest", "{TMP}/c.fmu"], exit_codes=[2]),
+    Case("rotor_profile_step_huge", "quadfmu export-ssp --profile flight --step 1e300 (2**31 substeps and more)",
+         NO_TB + r".*error: step h = 1e\+300 s is outside the valid range of the flight profile, \(0, 2\.14748e\+06\] s",
+         argv=Q + ["export-ssp", "--profile", "flight", "--step", "1e300", "-o", "{TMP}/c.ssp"], exit_codes=[2]),
+    Case("build_container_dest_is_a_folder", "quadfmu build-container --dest EXISTING_FOLDER (before: exit 1 "
+         "after the whole build, naming a temporary file)",
+         NO_TB + r".*error: argument --dest: '\S*' is an existing folder; give the path of a file",
+         argv=Q + ["build-container", "--dest", "{TMP}"], exit_codes=[2]),
+    Case("export_ssp_under_a_file", "quadfmu export-ssp -o FILE/x.ssp (a parent that is a file)",
+         NO_TB + r".*error: argument --output/-o: '\S*/x\.ssp': its parent '\S*' exists and is not a folder",
+         code="""
+(TMP / "afile").write_text("")
+from orchestration.cli import main
+sys.exit(main(["--fmu-dir", str(FMU_DIR), "export-ssp", "-o", str(TMP / "afile" / "x.ssp")]))
+""", exit_codes=[2]),
     Case("truncated_fmu_python_api", "master.run on a truncated FMU file",
          r"FmuFileError: FMU file \S*/t\.fmu of component 'plant' is not a readable FMU \(truncated or corrupt\? "
          r"rebuild it\): zipfile\.BadZipFile",
