@@ -25,10 +25,14 @@ def start_values(profile: str) -> dict:
     return {**vehicles.load(vehicle), **scenarios.load(vehicle), "n_sub": N_SUB}
 
 
-def profiled(base: type, profile: str, name: str, module: str) -> type:
-    """`base` (a plant adapter) with start_values(profile) as its start values."""
+def profiled(base: type, profile: str, name: str, module: str, *, model_exchange: bool = False) -> type:
+    """`base` (a plant adapter) with start_values(profile) as its start values (but n_sub for a
+    Model Exchange plant, which the host's integrator steps)."""
     vehicle = VEHICLE[profile]
-    return profiled_class(base, name, module, profile, start_values(profile),
+    values = start_values(profile)
+    if model_exchange:
+        del values["n_sub"]
+    return profiled_class(base, name, module, profile, values,
                           f"the {profile} profile's vehicle and scenario (plant_fmu/vehicles/{vehicle}.ssv, "
                           f"plant_fmu/scenarios/{vehicle}.ssv)")
 

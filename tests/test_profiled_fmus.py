@@ -162,3 +162,32 @@ def test_profiled_pair_with_nothing_set_flies_as_the_plain_pair_with_the_profile
     assert np.array_equal(plain, fly(0, 1, plant_values=sc.plant_parameters()))
     # and it is not the plain FMUs' own defaults (the paper's) that were compared
     assert not np.array_equal(plain, fly(0, 1, plant_values={"form": "channel"}))
+
+
+@pytest.mark.fmu
+def test_profiled_model_exchange_plant_is_the_plain_one_with_the_profile_set(profiled_dir):
+    """QuadrotorPlantME_flight_fmi3.fmu: the Model Exchange plant with the flight profile's
+    vehicle and scenario as its start values (n_sub, a co-simulation setting, left alone) and the
+    profile's 5 ms in its DefaultExperiment. Under CVode in closed loop with the flight-profiled
+    controller for 1 s, with nothing set, it gives the plain Model Exchange plant's run with those
+    values set, bit for bit, and not the plain plant's own defaults."""
+    from orchestration.fmi.build3 import PLANT_ME3, fmu_path3, profiled_me_spec
+    from tests.test_fmi3 import _MEPlant, gauss_seidel
+    spec = profiled_me_spec("flight")
+    path, plain_path = fmu_path3(spec, profiled_dir), fmu_path3(PLANT_ME3, profiled_dir)
+    md = read_model_description(str(path), validate=True)
+    assert md.modelExchange.modelIdentifier == "QuadrotorPlantME_flight" and md.coSimulation is None
+    assert float(md.defaultExperiment.stepSize) == STEP
+    values = plant_profiled.start_values("flight")
+    del values["n_sub"]
+    starts = {v.name: v.start for v in md.modelVariables}
+    assert starts["n_sub"] == "1"
+    assert all((starts[k] == v) if isinstance(v, str) else float(starts[k]) == v for k, v in values.items())
+    controller = _paths(profiled_dir, 3)["controller"][1]
+
+    def fly(plant_path, parameters):
+        return gauss_seidel(None, controller, 3, t_stop=1.0, h=STEP, plant=_MEPlant(plant_path, parameters, 1e-8))
+
+    profiled = fly(path, {})
+    assert np.array_equal(profiled, fly(plain_path, values))
+    assert not np.array_equal(profiled, fly(plain_path, {"actuation": "rotors"}))

@@ -23,7 +23,21 @@ PLANT_ME3 = FmuSpec("QuadrotorPlantME", "plant_fmu.adapter_me3:QuadrotorPlantME3
                     "the host integrates the 12 states and 4 motor thrusts (actuation 'rotors'; held at 0 for "
                     "'channel'); fault onsets are time events")
 SPECS3 = (PLANT3, CONTROLLER3, PLANT_ME3)
-INTERFACE = {PLANT_ME3.model_name: "ModelExchange"}  # the others: CoSimulation
+
+
+def profiled_me_spec(profile: str) -> FmuSpec:
+    """QuadrotorPlantME_<profile>: the Model Exchange plant with the profile's vehicle and physical
+    scenario as its start values (plant_fmu/profiled3.py), next to the profiled co-simulation pair."""
+    plant, _ = profiled_specs(profile, fmi3=True)  # refuses an unknown profile
+    from plant_fmu.profiled3 import CLASSES_ME
+    return FmuSpec(f"{PLANT_ME3.model_name}_{profile}", f"plant_fmu.profiled3:{CLASSES_ME[profile].__name__}",
+                   PLANT_ME3.packages, f"{PLANT_ME3.description}; started from the {profile} profile",
+                   plant.default_experiment)
+
+
+def interface(spec: FmuSpec) -> str:
+    """The FMI 3.0 interface a spec is built as: the Model Exchange plants, else co-simulation."""
+    return "ModelExchange" if spec.model_name.startswith(PLANT_ME3.model_name) else "CoSimulation"
 
 
 def fmu_path3(spec: FmuSpec, folder: Path | str = DEFAULT_FMU_DIR) -> Path:
@@ -33,12 +47,13 @@ def fmu_path3(spec: FmuSpec, folder: Path | str = DEFAULT_FMU_DIR) -> Path:
 def build3(folder: Path | str = DEFAULT_FMU_DIR, *, force: bool = False, log=None,
            profiles: Sequence[str] = ()) -> dict[str, Path]:
     """Build the FMI 3.0 FMUs into folder (when missing, stale or force), and the profiled
-    co-simulation pair of each of `profiles`; returns {model_name: path}. Each build is announced
-    through `log` when given, else at INFO."""
+    co-simulation pair and Model Exchange plant of each of `profiles`; returns {model_name: path}.
+    Each build is announced through `log` when given, else at INFO."""
     from plant_fmu.adapter import DEFAULT_EXPERIMENT
 
     paths = {}
-    for spec in SPECS3 + tuple(s for p in dict.fromkeys(profiles) for s in profiled_specs(p, fmi3=True)):
+    for spec in SPECS3 + tuple(s for p in dict.fromkeys(profiles)
+                               for s in (*profiled_specs(p, fmi3=True), profiled_me_spec(p))):
         path = fmu_path3(spec, folder)
         if force or not path.exists() or is_stale3(path, spec.packages):
             sigint.raise_if_pending()  # a Ctrl-C during the last build's imports: stop before the next
@@ -47,7 +62,7 @@ def build3(folder: Path | str = DEFAULT_FMU_DIR, *, force: bool = False, log=Non
                        dest_dir=folder, description=spec.description,
                        default_experiment=spec.default_experiment or DEFAULT_EXPERIMENT,
                        author="quadfmu", version=__version__,
-                       interface=INTERFACE.get(spec.model_name, "CoSimulation"))
+                       interface=interface(spec))
         paths[spec.model_name] = path
     return paths
 
