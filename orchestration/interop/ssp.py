@@ -129,8 +129,9 @@ def export_ssp(path: Path | str | None = None, *, fmu_dir: Path | str = "fmus", 
     as they are), and the array variables, which repeat scalars, get no connector (docs/FMI3.md).
 
     The FMUs are taken from fmu_dir (built there first when missing or stale, unless
-    build_missing is false); path defaults to fmu_dir/QuadrotorClosedLoop[_PROFILE][_fmi3].ssp. `scenario` supplies the parameter overrides (plant/controller);
-    its t_stop/h/coupling are not used (t_stop and h are arguments here)."""
+    build_missing is false); path defaults to fmu_dir/QuadrotorClosedLoop[_PROFILE][_fmi3].ssp.
+    `scenario` supplies the parameter overrides (plant/controller); its t_stop/h/coupling are not
+    used (t_stop and h are arguments here, and t_stop must be a whole number of steps h)."""
     check_step(h)
     if math.isfinite(t_stop) and t_stop > t_start:  # else refused below, by name
         from ..fmi.master import check_grid
