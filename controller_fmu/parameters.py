@@ -187,7 +187,7 @@ class ControllerParameters:
 def _check(name: str, value, ok: bool, valid: str) -> None:
     if not ok:
         if valid == "finite":
-            raise ValueError(f"controller parameter {name} = {value!r} is not a finite number")
+            raise ValueError(f"controller parameter {name} = {value!r} is outside the valid range: finite numbers")
         raise ValueError(f"controller parameter {name} = {value!r} is outside the valid range {valid}")
 
 

@@ -140,7 +140,7 @@ class PlantParameters:
 def _check(name: str, value: float, ok: bool, valid: str) -> None:
     if not ok:
         if valid == "finite":
-            raise ValueError(f"plant parameter {name} = {value!r} is not a finite number")
+            raise ValueError(f"plant parameter {name} = {value!r} is outside the valid range: finite numbers")
         raise ValueError(f"plant parameter {name} = {value!r} is outside the valid range {valid}")
 
 

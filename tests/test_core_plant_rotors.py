@@ -325,7 +325,7 @@ def test_torque_max_is_a_deprecated_alias(caplog):
     (dict(rho_r=(1.0, 1.2, 1.0, 1.0)), r"rho_r_2 = 1\.2 is outside the valid range \[0, 1\]"),
     (dict(rho_r=(1.0,) * 6), r"rho_r has 6 entries; it needs 4"),
     (dict(t_stuck=(math.nan,) * 4), r"t_stuck_1 = nan is outside"),
-    (dict(b_r=(math.inf, 0, 0, 0)), r"b_r_1 = inf is not a finite number"),
+    (dict(b_r=(math.inf, 0, 0, 0)), r"b_r_1 = inf is outside the valid range: finite numbers"),
     (dict(d_amp=(1, 1, -1, 1, 1, 1)), r"d_amp_3 = -1(\.0)? is outside the valid range \[0, inf\)"),
     (dict(tau_rp_max=0.0), r"tau_rp_max = 0\.0 is outside the valid range \(0, inf\]"),
     (dict(tau_psi_max=-1.0), r"tau_psi_max = -1\.0 is outside"),

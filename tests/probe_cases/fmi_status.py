@@ -114,7 +114,7 @@ CASES = [
     _cli("cli_controller_coupled", "fmpy simulate, s1 below s2/(1 - mu)", CTRL,
          ["s1_4", "1.5"], r"controller parameter s1_4 = 1\.5 is outside the valid range \(s2/\(1 - mu\), inf\)"),
     _cli("cli_controller_nan", "fmpy simulate, a NaN gain", CTRL,
-         ["R_1", "nan"], r"controller parameter R_1 = nan is not a finite number"),
+         ["R_1", "nan"], r"controller parameter R_1 = nan is outside the valid range: finite numbers"),
     _cli("cli_plant_range", "fmpy simulate, an effectiveness above 1", PLANT,
          ["rho_1", "1.5"], r"plant parameter rho_1 = 1\.5 is outside the valid range \(0, 1\]"),
     _cli("cli_plant_string", "fmpy simulate, an unknown plant form", PLANT,
