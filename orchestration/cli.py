@@ -578,6 +578,9 @@ def _run_command(args) -> int:
     except OSError as e:  # a file that cannot be read or written
         log.error("%s%s", f"{e.filename}: " if e.filename else "", e.strerror or e)
         return EXIT_FAILED
+    except ImportError as e:  # an optional dependency not installed (the interop extra)
+        log.error("%s", e)
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":

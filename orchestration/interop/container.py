@@ -99,8 +99,9 @@ def build_closed_loop_fmu(dest: Path | str | None = None, *, fmu_dir: Path | str
     try:
         from fmu_manipulation_toolbox.container import FMUContainer
     except ImportError as e:  # pragma: no cover - depends on the environment
-        raise RuntimeError("building the container needs fmu-manipulation-toolbox 2.0 "
-                           "(pip install 'fmu-manipulation-toolbox==2.0')") from e
+        raise ImportError("building the container needs fmu-manipulation-toolbox 2.0, which the project's "
+                          "interop extra installs: pip install '.[interop]' from the checkout, or "
+                          "pip install 'fmu-manipulation-toolbox==2.0'") from e
 
     sc = scenario or Scenario()
     check_step(sc.h)

@@ -151,6 +151,15 @@ sys.exit(main(["--fmu-dir", str(bad), "campaign", str(Path(os.environ["QUADFMU_P
 from orchestration.cli import main
 sys.exit(main(["--fmu-dir", str(FMU_DIR), "export-ssp", "-o", str(TMP / "afile" / "x.ssp")]))
 """, exit_codes=[2]),
+    Case("build_container_without_the_toolbox", "quadfmu build-container where fmu-manipulation-toolbox is not "
+         "installed (pip install . has no interop extra; a RuntimeError traceback before)",
+         NO_TB + r".*error: building the container needs fmu-manipulation-toolbox 2\.0, which the project's "
+         r"interop extra installs",
+         code="""
+sys.modules["fmu_manipulation_toolbox"] = None  # what an environment without the extra gives the import
+from orchestration.cli import main
+sys.exit(main(["--fmu-dir", str(FMU_DIR), "build-container", "--dest", str(TMP / "c.fmu")]))
+""", exit_codes=[1]),
     Case("truncated_fmu_python_api", "master.run on a truncated FMU file",
          r"FmuFileError: FMU file \S*/t\.fmu of component 'plant' is not a readable FMU \(truncated or corrupt\? "
          r"rebuild it\): zipfile\.BadZipFile",
