@@ -312,11 +312,16 @@ class InstancePool:
             inst.close()
 
 
+def check_step(h: float) -> None:
+    """A communication step must be a positive finite number of seconds."""
+    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+        raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
+
+
 def check_grid(t0: float, t_stop: float, h: float) -> int:
     """The number of steps of h from t0 to t_stop; ValueError naming the value and the valid range
     when h is not a positive finite step or t_stop not a whole number of steps after t0."""
-    if not (math.isfinite(h) and h > 0):
-        raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
+    check_step(h)
     if not (math.isfinite(t_stop) and t_stop > t0):
         raise ValueError(f"stop time t_stop = {t_stop!r} s must be finite and > t0 = {t0!r} s")
     n_steps = int(round((t_stop - t0) / h))

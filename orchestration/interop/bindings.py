@@ -9,7 +9,6 @@ by the modelDescription (`typed_parameters`), a value out of range by the core's
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Mapping, Optional
 
@@ -27,12 +26,6 @@ def default_archive(suffix: str, profile: str = "paper", fmi: int = 2, folder: P
     each other."""
     tags = ("" if profile == "paper" else f"_{profile}") + ("_fmi3" if fmi == 3 else "")
     return Path(folder) / f"{ARCHIVE_STEM}{tags}{suffix}"
-
-
-def check_step(h: float) -> None:
-    """The archive's fixed step must be a positive finite number of seconds."""
-    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
-        raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
 
 
 def scenario_parameters(scenario: Optional[Scenario] = None) -> dict[str, dict]:

@@ -33,7 +33,8 @@ from typing import Optional
 
 from ..study.results import atomic_path
 from ..study.scenario import CONNECTIONS, STATES, Scenario
-from .bindings import bind, check_step, default_archive, read_variables, scenario_parameters
+from ..fmi.master import check_step
+from .bindings import bind, default_archive, read_variables, scenario_parameters
 
 # controller outputs exposed next to the 12 plant states
 CONTROLLER_OUTPUTS = ("tau_T", "tau_phi", "tau_theta", "tau_psi", "u_a_4", "u_a_5", "u_a_6", "phi_d", "theta_d",

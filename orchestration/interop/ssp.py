@@ -68,10 +68,10 @@ import numpy as np
 
 from .. import __version__
 from ..fmi.fmuinstance import pythonfmu_host_hygiene
-from ..fmi.master import Component, Connection, run
+from ..fmi.master import Component, Connection, check_step, run
 from ..study.results import atomic_path
 from ..study.scenario import CONNECTIONS, Scenario
-from .bindings import ARCHIVE_STEM, bind, check_step, default_archive, read_variables, scenario_parameters
+from .bindings import ARCHIVE_STEM, bind, default_archive, read_variables, scenario_parameters
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",

@@ -27,6 +27,7 @@ from controller_fmu import profiles as controller_profiles
 from plant_fmu import vehicles
 from plant_fmu.parameters import PlantParameters
 
+from ..fmi.master import check_step
 from .scenario import STEP, STOP_TIME, Scenario
 
 PROFILES = ("paper", "flight", "x500", "x500_exact")
@@ -139,8 +140,7 @@ def scenario(name: str, *, t_stop: float = STOP_TIME, h: Optional[float] = None,
     """The Scenario of profile `name`; plant/controller override its start values by name."""
     p = profile(name)
     h = p.h if h is None else h
-    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
-        raise ValueError(f"step h = {h!r} s is outside the valid range (0, inf)")
+    check_step(h)
     if p.vehicle is not None and h / PLANT_SUBSTEP > 2 ** 31 - 1:  # n_sub is an FMI Integer
         raise ValueError(f"step h = {h:g} s is outside the valid range of the {name} profile, (0, "
                          f"{(2 ** 31 - 1) * PLANT_SUBSTEP:g}] s: the plant integrates in substeps of "
