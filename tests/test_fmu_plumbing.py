@@ -232,7 +232,7 @@ def test_a_build_that_fails_midway_leaves_the_old_fmu_and_no_temporary_file(toys
     the final name as it was, and nothing else. Before, pythonfmu wrote the raw FMU to the final
     name and the rewrite used a fixed X.fmu.tmp: an interrupted build left an unreadable or
     unprocessed FMU there, and two builds at once read each other's half-written .tmp."""
-    from orchestration.fmi.fmubuild import _rewrite_zip
+    from orchestration.fmi.fmubuild import rewrite_zip
     _, fmu = toys["B"]
     dest = tmp_path / "B.fmu"
     dest.write_bytes(fmu.read_bytes())
@@ -242,10 +242,10 @@ def test_a_build_that_fails_midway_leaves_the_old_fmu_and_no_temporary_file(toys
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        _rewrite_zip(fmu, dest, interrupted, extra={})
+        rewrite_zip(fmu, dest, interrupted, extra={})
     assert dest.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["B.fmu"]
-    _rewrite_zip(fmu, dest, lambda xml: xml, extra={"x.txt": "1\n"})
+    rewrite_zip(fmu, dest, lambda xml: xml, extra={"x.txt": "1\n"})
     assert zipfile.ZipFile(dest).read("x.txt") == b"1\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["B.fmu"]
 

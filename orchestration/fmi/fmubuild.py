@@ -351,7 +351,7 @@ def build_fmu(*, model_name: str, adapter: str, packages: Sequence[PathLike], de
             can_serialize_fmu_state = bool(getattr(cls, "can_serialize_fmu_state", False))
         if can_serialize_fmu_state and not can_get_and_set_fmu_state:
             raise ValueError("canSerializeFMUstate needs canGetAndSetFMUstate")
-        _rewrite_zip(raw, dest, lambda xml: _postprocess(xml, table, description=description,
+        rewrite_zip(raw, dest, lambda xml: _postprocess(xml, table, description=description,
                                                          default_experiment=default_experiment,
                                                          author=author, version=version,
                                                          state=(can_get_and_set_fmu_state, can_serialize_fmu_state)),
@@ -364,7 +364,7 @@ def build_fmu(*, model_name: str, adapter: str, packages: Sequence[PathLike], de
     return dest
 
 
-def _rewrite_zip(src_path: Path, dest: Path, transform: Callable[[bytes], bytes], extra: dict) -> None:
+def rewrite_zip(src_path: Path, dest: Path, transform: Callable[[bytes], bytes], extra: dict) -> None:
     """dest: the FMU at src_path with its modelDescription transformed and `extra` members added,
     written under a private temporary name next to dest and renamed when complete, so that an
     interrupted or concurrent build never leaves a partial FMU under dest's name."""

@@ -39,7 +39,7 @@ import pythonfmu
 import pythonfmu3
 from pythonfmu3 import FmuBuilder
 
-from .fmubuild import (_IGNORE, EXIT_GUARD, HASH_ARCNAME, PathLike, _rewrite_zip, shim_common, source_hash,
+from .fmubuild import (_IGNORE, EXIT_GUARD, HASH_ARCNAME, PathLike, rewrite_zip, shim_common, source_hash,
                         stored_hash)
 
 BUILD_FORMAT = "fmubuild3-3"
@@ -178,7 +178,7 @@ def build_fmu3(*, model_name: str, adapter: str, packages: Sequence[PathLike], d
         derivatives = list(getattr(cls, "DERIVATIVES", ()))
         state = (bool(getattr(cls, "can_get_and_set_fmu_state", False)),
                  bool(getattr(cls, "can_serialize_fmu_state", False)))
-        _rewrite_zip(Path(built), dest, lambda xml: _postprocess(
+        rewrite_zip(Path(built), dest, lambda xml: _postprocess(
             xml, table, arrays, derivatives, description=description, default_experiment=default_experiment,
             author=author, version=version, state=state), extra={HASH_ARCNAME: digest + "\n"})
     finally:

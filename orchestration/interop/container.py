@@ -26,12 +26,11 @@ from __future__ import annotations
 import logging
 import shutil
 import tempfile
-import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
 
-from ..study.results import atomic_path
+from ..fmi.fmubuild import rewrite_zip
 from ..study.scenario import CONNECTIONS, STATES, Scenario
 from ..fmi.master import check_step
 from .bindings import bind, default_archive, read_variables, scenario_parameters
@@ -125,8 +124,8 @@ def build_closed_loop_fmu(dest: Path | str | None = None, *, fmu_dir: Path | str
         with _expected_warnings_to_debug():
             box = _assemble(FMUContainer(dest.stem, stage, fmi_version=fmi), files, start, exposed, sc)
             box.make_fmu(f"{dest.stem}.fmu", step_size=sc.h)  # parallel (Jacobi), mono-thread
-        with atomic_path(dest) as tmp:  # the stage may be on another file system: copy, then rename
-            _copy_with_plain_string_starts(stage / f"{dest.stem}.fmu", tmp)
+        # next to dest under a temporary name, then renamed (the stage may be on another file system)
+        rewrite_zip(stage / f"{dest.stem}.fmu", dest, _plain_string_starts, extra={})
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return dest
@@ -151,17 +150,12 @@ def _assemble(box, files: dict, start: dict, exposed: dict, sc: Scenario):
     return box
 
 
-def _copy_with_plain_string_starts(built: Path, dest: Path) -> None:
-    """Copy the built container, with the start of each String parameter in its modelDescription
-    as the value itself: the toolbox writes it in the form of its own configuration file, after a
-    newline ("&#10;rotors"; FMI 3.0: <Start value=...>), which a host would show, and set back, as
-    the default."""
-    with zipfile.ZipFile(built) as src, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as out:
-        for item in src.infolist():
-            data = src.read(item)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b'start="&#10;', b'start="').replace(b'<Start value="&#10;', b'<Start value="')
-            out.writestr(item, data)
+def _plain_string_starts(xml: bytes) -> bytes:
+    """The container's modelDescription with the start of each String parameter as the value
+    itself: the toolbox writes it in the form of its own configuration file, after a newline
+    ("&#10;rotors"; FMI 3.0: <Start value=...>), which a host would show, and set back, as the
+    default."""
+    return xml.replace(b'start="&#10;', b'start="').replace(b'<Start value="&#10;', b'<Start value="')
 
 
 def cmd_build_container(args) -> int:

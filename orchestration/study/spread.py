@@ -102,8 +102,6 @@ def spread(base: Scenario, *, fmu_dir: str = "fmus", runs: int = 10, eps: float 
                          n, len(jobs))
                 sigint.raise_if_pending()  # one recorded while a callback or an import ran
         except KeyboardInterrupt:
-            for f in futures.values():
-                f.cancel()
             for proc in list(getattr(pool, "_processes", {}).values()):  # the runs in progress too
                 proc.terminate()
             pool.shutdown(wait=True, cancel_futures=True)
