@@ -111,6 +111,11 @@ def write(path: Union[str, os.PathLike], parameters: Mapping[str, Value], *, nam
     os.replace(tmp, path)
 
 
+def set_name(path: Union[str, os.PathLike]) -> str:
+    """The name of an .ssv file's ssv:ParameterSet (its file stem if it has none)."""
+    return ET.parse(os.fspath(path)).getroot().get("name") or Path(path).stem
+
+
 def sources(path: Union[str, os.PathLike]) -> dict[str, str]:
     """The source annotation of each parameter that has one."""
     root = ET.parse(os.fspath(path)).getroot()
@@ -133,11 +138,16 @@ class Folder:
         return tuple(sorted(p.stem for p in self.folder.glob("*.ssv")))
 
     def path(self, name: str) -> Path:
-        """The file of set `name`; ValueError naming the valid names if there is none."""
+        """The file of set `name`, or `name` itself when it is the path of an .ssv file (a set of
+        the user's own); ValueError naming the valid names if it is neither."""
         valid = self.names()
-        if name not in valid:
-            raise ValueError(f"{self.kind} {name!r} is not one of {', '.join(valid)}")
-        return self.folder / f"{name}.ssv"
+        if name in valid:
+            return self.folder / f"{name}.ssv"
+        if str(name).endswith(".ssv"):
+            if not Path(name).is_file():
+                raise ValueError(f"{self.kind} {name!r}: no such file")
+            return Path(name)
+        raise ValueError(f"{self.kind} {name!r} is not one of {', '.join(valid)}, nor the path of an .ssv file")
 
     def load(self, name: str) -> dict[str, Value]:
         """FMU start values of set `name`: {variable name: value}."""

@@ -36,8 +36,8 @@ log = logging.getLogger(__name__)
 class Progress:
     """Progress of a run as INFO log lines, one every 10 % of the steps."""
 
-    def __init__(self, label: str, *, quiet: bool = False):
-        self.label, self.quiet = label, quiet
+    def __init__(self, label: str, *, quiet: bool = False, unit: str = "steps"):
+        self.label, self.quiet, self.unit = label, quiet, unit
         self.last = -1
         self.t0 = time.perf_counter()
 
@@ -48,7 +48,7 @@ class Progress:
         self.last = pct
         el = time.perf_counter() - self.t0
         eta = el / done * (total - done) if done else 0.0
-        log.info("  %s: %3d%% (%d/%d steps, %5.1f s, ~%4.1f s left)", self.label, pct, done, total, el, eta)
+        log.info("  %s: %3d%% (%d/%d %s, %5.1f s, ~%4.1f s left)", self.label, pct, done, total, self.unit, el, eta)
 
 
 def cmd_build(args) -> int:
@@ -70,7 +70,7 @@ def cmd_build(args) -> int:
 def _scenarios_from(args) -> list[tuple[Scenario, Path]]:
     """(scenario, output folder) per profile asked for: the paper's in --output itself, the
     flight's in --output/flight."""
-    from .study.profiles import scenario
+    from .study.profiles import scenario, with_files
 
     plant, controller = parse_overrides(args.set)
     if "trigger" in controller:  # each mode's runs set it, so a --set would be overwritten unseen
@@ -81,9 +81,13 @@ def _scenarios_from(args) -> list[tuple[Scenario, Path]]:
     if args.scheme:
         controller.setdefault("scheme", args.scheme)
     names = ("paper", "flight") if args.profile == "both" else (args.profile,)
+    if args.vehicle or args.controller_profile:  # your own vehicle: one rotor profile, parts replaced
+        names = (with_files("x500" if args.profile == "both" else args.profile, vehicle=args.vehicle,
+                            controller_profile=args.controller_profile),)
     out = Path(args.output)
     return [(scenario(name, t_stop=args.stop_time, h=args.step, plant=plant, controller=controller,
-                      coupling=args.coupling), out if name == "paper" else out / name) for name in names]
+                      coupling=args.coupling), out if name == "paper" else out / getattr(name, "name", name))
+            for name in names]
 
 
 def cmd_simulate(args) -> int:
@@ -428,6 +432,13 @@ def make_parser() -> argparse.ArgumentParser:
                    help="FMI version of the pair: 2.0 (NAME.fmu, default) or 3.0 (NAME_fmi3.fmu, docs/FMI3.md)")
     s.add_argument("--set", action="append", metavar="COMP.NAME=VALUE",
                    help="FMU parameter override, e.g. --set controller.mu_1=0.3 --set plant.rho_4=0.6; NAME_* sets the six channels NAME_1..NAME_6")
+    s.add_argument("--vehicle", metavar="VEHICLE",
+                   help="a rotor vehicle of your own (an .ssv file, e.g. examples/px4_sih_quadx/vehicle.ssv) or a "
+                        "shipped one, in place of the profile's; its scenario is scaled to its authority")
+    s.add_argument("--controller-profile", metavar="PROFILE",
+                   help="a controller profile of your own (an .ssv file, e.g. from quadfmu tune) or a shipped one, in "
+                        "place of the profile's. With either option, --profile is the rotor profile they replace "
+                        "parts of (default then: x500)")
     s.add_argument("--output", "-o", type=folder, default="results", help="output folder (default: %(default)s)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress output")
@@ -441,7 +452,7 @@ def make_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=0, help="seed of the perturbations (default: %(default)s)")
     d.add_argument("--workers", type=positive_int, default=2, help="worker processes (default: %(default)s)")
     for a in ("--profile", "--stop-time", "--step", "--trigger", "--scheme", "--plant-form", "--coupling", "--fmi",
-              "--set"):
+              "--set", "--vehicle", "--controller-profile"):
         d._add_action(next(x for x in s._actions if a in x.option_strings))
     d.add_argument("--output", "-o", type=folder, default="spread", help="output folder (default: %(default)s)")
     d.set_defaults(func=cmd_spread)
@@ -482,6 +493,8 @@ def make_parser() -> argparse.ArgumentParser:
     register_container(sub)
     from .study.feasibility import register as register_feasibility
     register_feasibility(sub)
+    from .study.tune import register as register_tune
+    register_tune(sub)
 
     k = sub.add_parser("bench", help="per-step cost: trivial-FMU floor, cores in-process, both FMUs, "
                                      "plain-Python kernels; start-up cold and warm")

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 from controller_fmu import profiles as controller_profiles
+from fmu_common import ssv
 from plant_fmu import vehicles
 from plant_fmu.parameters import PlantParameters
 
@@ -89,7 +90,7 @@ def physical_faults(vehicle: str = "paper_x") -> dict:
     if vehicle == "paper_x":
         auth, acc = AUTHORITY, [_disturbance_amplitude(i) for i in range(6)]
     else:
-        v = vehicles.load(vehicle)
+        v = load_vehicle(vehicle)
         auth = authority(v)
         acc = [DISTURBANCE_FRACTION * A * g for A, g in zip(auth, _vehicle_g_i(v))]
     out: dict = {}
@@ -121,28 +122,76 @@ X500_EXACT = Profile("x500_exact", "the x500_exact profile (lower trigger thresh
 _BY_NAME = {p.name: p for p in (PAPER, FLIGHT, X500, X500_EXACT)}
 
 
+_CUSTOM: dict[str, Profile] = {}  # made by with_files in this process, so profile(name) finds them too
+
+# what a vehicle file needs for the rotor scenario (authority()) and the controller's model values
+VEHICLE_KEYS = ("m", "g", "a", "Ix", "Iy", "Iz", "f_max", "k_m", "layout", "tau_motor")
+
+
 def profile(name: str) -> Profile:
     try:
-        return _BY_NAME[name]
+        return _BY_NAME.get(name) or _CUSTOM[name]
     except KeyError:
         raise ValueError(f"profile = {name!r} is not one of {', '.join(PROFILES)}") from None
+
+
+def load_vehicle(ref: str) -> dict:
+    """A rotor vehicle's values: a shipped vehicle (plant_fmu/vehicles/) or the path of an .ssv file
+    of one's own; ValueError naming what is missing or not a rotor vehicle."""
+    v = vehicles.load(ref)
+    missing = [k for k in VEHICLE_KEYS if k not in v]
+    if missing:
+        raise ValueError(f"vehicle {ref!r} has no {', '.join(missing)}: a rotor vehicle needs "
+                         f"{', '.join(VEHICLE_KEYS)} (plant_fmu/vehicles/x500.ssv is one)")
+    for k, want in (("form", "rigid_body"), ("actuation", "rotors")):
+        if v.get(k, want) != want:
+            raise ValueError(f"vehicle {ref!r}: {k} = {v[k]!r}, but a rotor vehicle has {k} = {want!r}")
+    authority(v)  # refuses a vehicle whose rotors cannot carry it
+    return {**v, "form": "rigid_body", "actuation": "rotors"}
+
+
+def with_files(base: str, *, vehicle: Optional[str] = None, controller_profile: Optional[str] = None) -> Profile:
+    """Rotor profile `base` with its vehicle and/or its controller profile replaced, each a shipped
+    name or the path of an .ssv file (README, "Your own vehicle"). The scenario's faults and
+    disturbances are scaled to that vehicle's authority as for the x500 (authority())."""
+    p = profile(base)
+    if p.vehicle is None:
+        raise ValueError(f"profile = {base!r}: a vehicle or controller profile of one's own goes with a rotor "
+                         f"profile ({', '.join(n for n, q in _BY_NAME.items() if q.vehicle)}), not the paper's "
+                         "channel plant")
+    vehicle = p.vehicle if vehicle is None else str(vehicle)
+    ctrl = p.controller_profile if controller_profile is None else str(controller_profile)
+    load_vehicle(vehicle)
+    controller_profiles.load(ctrl)  # a bad file is named before any run
+    # named by the parameter sets' own names: the controller profile's, and the vehicle's when the
+    # profile is a shipped one on another vehicle (x500 on px4_sih_quadx: "x500_on_px4_sih_quadx")
+    if (vehicle, ctrl) == (p.vehicle, p.controller_profile):
+        return p
+    label = lambda ref: ssv.set_name(ref) if ref.endswith(".ssv") else ref  # noqa: E731
+    name = label(ctrl)
+    if name in _BY_NAME:  # a shipped profile's name stays that profile's
+        name = f"{name}_on_{label(vehicle)}"
+    q = Profile(name, f"controller profile {ctrl} on vehicle {vehicle} (rigid body, 4 rotors)", p.h, vehicle, ctrl)
+    _CUSTOM[name] = q
+    return q
 
 
 def plant_start_values(p: Profile, h: float) -> dict:
     """The plant's start values of a profile at communication step h."""
     if p.vehicle is None:
         return {}
-    return {**vehicles.load(p.vehicle), **physical_faults(p.vehicle), "n_sub": max(1, math.ceil(h / PLANT_SUBSTEP - 1e-9))}
+    return {**load_vehicle(p.vehicle), **physical_faults(p.vehicle), "n_sub": max(1, math.ceil(h / PLANT_SUBSTEP - 1e-9))}
 
 
-def scenario(name: str, *, t_stop: float = STOP_TIME, h: Optional[float] = None, plant: Optional[dict] = None,
+def scenario(name: "str | Profile", *, t_stop: float = STOP_TIME, h: Optional[float] = None, plant: Optional[dict] = None,
              controller: Optional[dict] = None, coupling: str = "gauss-seidel") -> Scenario:
-    """The Scenario of profile `name`; plant/controller override its start values by name."""
-    p = profile(name)
+    """The Scenario of profile `name` (or of a Profile, e.g. from with_files); plant/controller
+    override its start values by name."""
+    p = name if isinstance(name, Profile) else profile(name)
     h = p.h if h is None else h
     check_step(h)
     if p.vehicle is not None and h / PLANT_SUBSTEP > 2 ** 31 - 1:  # n_sub is an FMI Integer
-        raise ValueError(f"step h = {h:g} s is outside the valid range of the {name} profile, (0, "
+        raise ValueError(f"step h = {h:g} s is outside the valid range of the {p.name} profile, (0, "
                          f"{(2 ** 31 - 1) * PLANT_SUBSTEP:g}] s: the plant integrates in substeps of "
                          f"{PLANT_SUBSTEP * 1e3:g} ms, at most 2**31 - 1 of them per step")
     # paper.ssv is every default written out: nothing to override (and the paper's Scenario stays
