@@ -56,3 +56,15 @@ def test_a_diverging_run_is_reported_as_stopped_not_finished(fmu_dir):
     r = run_one(base, np.zeros(6), str(fmu_dir), t_settle=0.1)
     assert r["ok"] is False and 0.0 <= r["time"] < 0.3, r
     assert "diverged" in r["why"] or "tipped" in r["why"], r
+
+
+def test_an_fmu_error_comes_back_whole_from_a_worker_process():
+    """spread's workers raised FmuError (a refused start value), which could not be unpickled in the
+    parent: BrokenProcessPool and a traceback instead of the FMU's message (exit 2)."""
+    import pickle
+
+    from orchestration.fmi.fmuinstance import FmuError
+
+    e = FmuError("controller", "fmi2ExitInitializationMode", 0.0, ["ValueError: mu_1 = 5.0"], 3)
+    back = pickle.loads(pickle.dumps(e))
+    assert type(back) is FmuError and str(back) == str(e) and back.fmu_message == e.fmu_message

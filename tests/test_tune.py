@@ -15,6 +15,7 @@ from controller_fmu.adapter import PARAMETER_DOCS
 from controller_fmu.parameters import ControllerParameters
 from fmu_common import ssv
 from fmu_common.tables import parameter_vars, replace_flat
+from orchestration import sigint
 from orchestration.cli import main
 from orchestration.study import profiles, tune
 from orchestration.study.profiles import _vehicle_g_i, load_vehicle
@@ -124,6 +125,37 @@ def test_a_vehicle_file_without_a_value_is_refused_naming_it(tmp_path):
     with pytest.raises(ValueError, match=r"has no k_m, tau_motor: a rotor vehicle needs"):
         load_vehicle(str(bad))
     assert main(["tune", str(bad), "-o", str(bad)]) == 2  # and never overwrites its input
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"m": "heavy"}, r"vehicle '.*': m = 'heavy' is not a number \(an ssv:Real\)"),
+    ({"a": 0.0}, r"plant parameter a = 0\.0 is outside the valid range \(0, inf\)"),
+    ({"f_max": math.inf}, r"plant parameter f_max = inf is outside the valid range \(0, inf\)"),
+    ({"tau_motor": -0.05}, r"plant parameter tau_motor = -0\.05 is outside the valid range \[0, inf\)"),
+    ({"k_m": 0.0}, r"plant parameter k_m = 0\.0 is outside the valid range \(0, inf\)"),
+])
+def test_a_bad_vehicle_value_is_refused_before_the_search(change, message, tmp_path):
+    """Found by trying: text for m, a = 0 (ZeroDivisionError), and values the plant FMU refuses
+    (the search ran to its end on them before, and wrote a profile)."""
+    bad = tmp_path / "v.ssv"
+    ssv.write(bad, {**ssv.read(SIH), **change}, name="v")  # text is written as an ssv:String
+    with pytest.raises(ValueError, match=message):
+        load_vehicle(str(bad))
+
+
+def test_bad_files_and_outputs_are_refused_before_anything_runs(tmp_path, monkeypatch):
+    ctrl = tmp_path / "c.ssv"
+    ssv.write(ctrl, {**ssv.read(SIH_PROFILE), "mu_1": 5.0}, name="c")
+    with pytest.raises(ValueError, match=r"controller parameter mu_1 = 5\.0 is outside the valid range \(0, 1\)"):
+        profiles.with_files("x500", vehicle=SIH, controller_profile=str(ctrl))
+    assert main(["simulate", "--vehicle", SIH, "--controller-profile", str(ctrl), "-o", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o").exists()
+    assert main(["tune", SIH, "-o", str(tmp_path / "noext")]) == 2  # --controller-profile reads .ssv paths only
+    assert main(["tune", SIH, "--name", "my/quad"]) == 2
+    monkeypatch.setattr(tune, "fly", lambda *a, **k: pytest.fail("no candidate may fly after a Ctrl-C"))
+    monkeypatch.setattr(sigint, "_pending", True)  # a Ctrl-C that came while numba loaded the kernels
+    with pytest.raises(KeyboardInterrupt):
+        tune.tune(SIH, candidates=2, refine=0)
 
 
 def test_with_files_names_the_profile_by_its_parameter_sets():

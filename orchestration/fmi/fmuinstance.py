@@ -132,6 +132,9 @@ class FmuError(RuntimeError):
         self.status = status
         super().__init__(str(self))
 
+    def __reduce__(self):  # to come back whole from a worker process (spread, campaign)
+        return type(self), (self.instance_name, self.function, self.time, self.messages, self.status)
+
     @property
     def fmu_message(self) -> str:
         """The FMU's own last logged line, e.g. 'ValueError: rho_1 = 1.5 outside (0, 1]'."""

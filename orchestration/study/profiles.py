@@ -29,6 +29,7 @@ from plant_fmu import vehicles
 from plant_fmu.parameters import PlantParameters
 
 from ..fmi.master import check_step
+from .start_values import check_core_values
 from .scenario import STEP, STOP_TIME, Scenario
 
 PROFILES = ("paper", "flight", "x500", "x500_exact")
@@ -146,6 +147,10 @@ def load_vehicle(ref: str) -> dict:
     for k, want in (("form", "rigid_body"), ("actuation", "rotors")):
         if v.get(k, want) != want:
             raise ValueError(f"vehicle {ref!r}: {k} = {v[k]!r}, but a rotor vehicle has {k} = {want!r}")
+    for k in VEHICLE_KEYS:
+        if k != "layout" and (isinstance(v[k], bool) or not isinstance(v[k], (int, float))):
+            raise ValueError(f"vehicle {ref!r}: {k} = {v[k]!r} is not a number (an ssv:Real)")
+    check_core_values("plant", v)  # the plant's own checks: value, parameter, valid range
     authority(v)  # refuses a vehicle whose rotors cannot carry it
     return {**v, "form": "rigid_body", "actuation": "rotors"}
 
@@ -162,7 +167,7 @@ def with_files(base: str, *, vehicle: Optional[str] = None, controller_profile: 
     vehicle = p.vehicle if vehicle is None else str(vehicle)
     ctrl = p.controller_profile if controller_profile is None else str(controller_profile)
     load_vehicle(vehicle)
-    controller_profiles.load(ctrl)  # a bad file is named before any run
+    check_core_values("controller", controller_profiles.load(ctrl))  # a bad file is named before any run
     # named by the parameter sets' own names: the controller profile's, and the vehicle's when the
     # profile is a shipped one on another vehicle (x500 on px4_sih_quadx: "x500_on_px4_sih_quadx")
     if (vehicle, ctrl) == (p.vehicle, p.controller_profile):

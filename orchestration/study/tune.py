@@ -28,7 +28,9 @@ import logging
 import math
 import os
 import random
+import re
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Optional
 
 import numpy as np
@@ -36,6 +38,7 @@ import numpy as np
 from controller_fmu import profiles as controller_profiles
 from fmu_common import ssv
 
+from .. import sigint
 from .profiles import PLANT_SUBSTEP, Profile, _vehicle_g_i, load_vehicle, physical_faults, profile
 from .scenario import CHANNELS, PAPER_TABLE2_ETC, Scenario
 
@@ -157,6 +160,7 @@ class Candidate:
 
 
 def evaluate(vehicle: str, cand: Candidate, h: float) -> None:
+    sigint.raise_if_pending()  # a Ctrl-C that came while numba loaded the kernels (orchestration/sigint.py)
     ev, tt = fly(vehicle, cand.values, h, "event"), fly(vehicle, cand.values, h, "time")
     cand.results[h] = (ev, tt, violations(ev, tt))
 
@@ -244,13 +248,20 @@ def cmd_tune(args) -> int:
     vehicle = args.vehicle
     load_vehicle(vehicle)  # a bad file is named before the search
     name = args.name or (ssv.set_name(vehicle) if vehicle.endswith(".ssv") else vehicle)
+    if not re.fullmatch(r"[A-Za-z_][\w.-]*", name):
+        raise ValueError(f"--name {name!r}: a profile's name is letters, digits, '_', '.' and '-', "
+                         "starting with a letter or '_'")
     out = args.output or f"{name}_controller.ssv"
+    if not out.endswith(".ssv"):
+        raise ValueError(f"--output {out!r}: a controller profile is an .ssv file (--controller-profile "
+                         "reads a path that ends in .ssv)")
     if vehicle.endswith(".ssv") and os.path.realpath(out) == os.path.realpath(vehicle):
         raise ValueError(f"--output {out!r} is the vehicle file itself; name another file")
     best, derived, pool = tune(vehicle, base=args.base, candidates=args.candidates, refine=args.refine,
                                seed=args.seed, h=args.step,
                                progress=Progress(f"tune {name}", quiet=args.quiet, unit="evaluations"))
     values = profile_values(best, derived, vehicle=vehicle, base=args.base, candidates=len(pool), seed=args.seed)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)  # output_file checked that it can be made
     write(out, values, name=name, vehicle=vehicle, base=args.base)
     print(f"controller profile {name!r} for vehicle {vehicle}, from {args.base}.ssv; the best of {len(pool)} "
           f"candidates, flown in-process through the physical scenario (20 s):")
