@@ -181,11 +181,14 @@ def with_files(base: str, *, vehicle: Optional[str] = None, controller_profile: 
     return q
 
 
+def vehicle_start_values(vehicle: str, h: float) -> dict:
+    """The plant's start values of a rotor vehicle in its physical scenario at communication step h."""
+    return {**load_vehicle(vehicle), **physical_faults(vehicle), "n_sub": max(1, math.ceil(h / PLANT_SUBSTEP - 1e-9))}
+
+
 def plant_start_values(p: Profile, h: float) -> dict:
     """The plant's start values of a profile at communication step h."""
-    if p.vehicle is None:
-        return {}
-    return {**load_vehicle(p.vehicle), **physical_faults(p.vehicle), "n_sub": max(1, math.ceil(h / PLANT_SUBSTEP - 1e-9))}
+    return {} if p.vehicle is None else vehicle_start_values(p.vehicle, h)
 
 
 def scenario(name: "str | Profile", *, t_stop: float = STOP_TIME, h: Optional[float] = None, plant: Optional[dict] = None,

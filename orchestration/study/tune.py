@@ -39,7 +39,7 @@ from controller_fmu import profiles as controller_profiles
 from fmu_common import ssv
 
 from .. import sigint
-from .profiles import PLANT_SUBSTEP, Profile, _vehicle_g_i, load_vehicle, physical_faults, profile
+from .profiles import Profile, _vehicle_g_i, load_vehicle, profile, vehicle_start_values
 from .scenario import CHANNELS, PAPER_TABLE2_ETC, Scenario
 
 log = logging.getLogger(__name__)
@@ -114,17 +114,16 @@ class Flight:
 
 
 def fly(vehicle: str, controller: dict, h: float, trigger: str, t_stop: float = 20.0) -> Flight:
-    from .inprocess import run_inprocess
+    from .inprocess import error_after, run_inprocess
 
-    plant = {**load_vehicle(vehicle), **physical_faults(vehicle), "n_sub": max(1, math.ceil(h / PLANT_SUBSTEP - 1e-9))}
-    sc = Scenario(t_stop=t_stop, h=h, plant=plant, controller={**controller, "trigger": trigger})
+    sc = Scenario(t_stop=t_stop, h=h, plant=vehicle_start_values(vehicle, h), controller={**controller, "trigger": trigger})
     try:
         with np.errstate(all="ignore"):
             r = run_inprocess(sc)
     except (ArithmeticError, ValueError, RuntimeError):  # a candidate the vehicle does not survive
         return Flight(np.full(6, np.inf), 1.0, np.full(6, 10 ** 9), diverged=True)
     t = r["time"][:-1]
-    err = np.abs(r["error"][r["time"] >= T_SETTLE]).max(0)
+    err = error_after(r, T_SETTLE)
     ok = np.isfinite(err).all()
     return Flight(err if ok else np.full(6, np.inf), float(r["saturated"][:-1][t >= T_SAT].mean()),
                   np.asarray(r["n_tx"], float), diverged=not ok)
