@@ -96,6 +96,19 @@ def test_measurement_noise_through_the_fmus(fmu_dir, profile, sd, sd_rate):
     assert np.abs(ref["error"] - ref["v1"]).max() > 1e-4  # the noise is there
 
 
+def test_the_in_process_mixer_flag_is_the_plant_fmus(fmu_dir):
+    """The in-process loop records, at each sample, the mixer flag of the command sent then, as the
+    plant FMU outputs it: 2 s of the flight profile (the shaped start saturates 26 samples), both
+    agree at every sample. It recorded the previous step's flag before (4 of the 26 moved)."""
+    from orchestration.study.profiles import scenario
+
+    sc = scenario("flight", t_stop=2.0, controller={"trigger": "time"})
+    res = run_closed_loop(sc, fmu_dir=fmu_dir, build_missing=False, record=["plant.mixer_saturated"])
+    ref = run_inprocess(sc)
+    assert ref["saturated"].sum() > 10
+    np.testing.assert_array_equal(res["plant.mixer_saturated"], ref["saturated"])
+
+
 def test_fault_free_run_matches_nominal_plant(fmu_dir, paper_run):
     """Run past both bias onsets (8 s and 10 s), disturbances on: explicit rho = 1, b_amp = 0 on
     the faulty plant gives, bitwise, the run of a plant whose faults never start (t_rho and

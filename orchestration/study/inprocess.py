@@ -46,7 +46,8 @@ def run_inprocess(scenario: Scenario | None = None, on_sample: Callable | None =
         c, u = out.u_cmd.tolist(), out.u_a.tolist()
         if k == 0 and plant.rotors:  # as the plant FMU leaves initialization: the motors in steady
             plant.start_rotors(c[0], (c[1], c[2], c[3]))  # state for the first command
-            plant.update_outputs(t, c[0], (c[1], c[2], c[3]), (u[3], u[4], u[5]))
+        if plant.rotors:  # the mixer flag of this command, as the plant FMU outputs it once the
+            plant.update_outputs(t, c[0], (c[1], c[2], c[3]), (u[3], u[4], u[5]))  # command is set
         # true - eta_d: eta_d is what the controller made of its measurements
         error[k] = out.v1 if plant.sensor is None else out.v1 - plant.sensor.n[:6]
         eta[k] = x[:6]; v1[k] = out.v1; u_a[k] = out.u_a; saturated[k] = plant.mixer_saturated
