@@ -275,7 +275,7 @@ def cmd_campaign(args) -> int:
     from .campaign.runner import SigintGuard, run_campaign
     from .campaign.spec import load_spec
 
-    spec = load_spec(args.spec, profile=args.profile)
+    spec = load_spec(args.spec, profile=args.profile, vehicle=args.vehicle, controller_profile=args.controller_profile)
     out = Path(folder(args.output or str(Path("campaigns_out") / spec.name), option="--output/-o"))
     try:
         rows = run_campaign(spec, out, fmu_dir=args.fmu_dir, scheduler=args.scheduler, n_workers=args.workers,
@@ -481,6 +481,12 @@ def make_parser() -> argparse.ArgumentParser:
                    help="run the spec's cases from this profile instead of its [campaign] profile; the "
                         "campaign is then named PROFILE_REST (e.g. flight_rotor_loss.toml --profile x500: "
                         "x500_rotor_loss)")
+    c.add_argument("--vehicle", metavar="VEHICLE",
+                   help="a rotor vehicle of your own (an .ssv file) or a shipped one, in place of the profile's "
+                        "(the spec's, or --profile's); its scenario is scaled to its authority")
+    c.add_argument("--controller-profile", metavar="PROFILE",
+                   help="a controller profile of your own (an .ssv file, e.g. from quadfmu tune) or a shipped one, "
+                        "in place of the profile's; the campaign is named after it (e.g. px4_sih_quadx_trigger)")
     c.add_argument("--scheduler", help="existing dask scheduler, e.g. tcp://HOST:8786 (default: a local cluster)")
     c.add_argument("--workers", type=positive_int, help="local worker processes (default: one per core)")
     c.add_argument("--max-cases", type=positive_int, help="run at most this many new cases (resume later)")

@@ -180,3 +180,18 @@ def test_the_example_profile_flies_the_sih_vehicle_through_the_fmus(fmu_dir, tmp
         assert ev["channels"][c]["max_abs_after"] < 0.05, c
         assert ev["channels"][c]["transmissions"] <= n, c
     assert ev["mixer_saturated_after_2s"] < 0.05
+
+
+def test_a_campaign_spec_takes_ones_own_vehicle_and_profile():
+    """quadfmu campaign/feasibility --vehicle/--controller-profile: the cases' start values are the
+    files' (built in the parent, so the workers need nothing new), and the campaign is named after
+    the profile (docs/evidence/campaigns/px4_sih_quadx_*)."""
+    from orchestration.campaign.spec import load_spec
+
+    spec = load_spec(ROOT / "campaigns" / "flight_trigger.toml", vehicle=SIH, controller_profile=str(SIH_PROFILE))
+    assert (spec.name, spec.profile, spec.h) == ("px4_sih_quadx_trigger", "px4_sih_quadx", 0.005)
+    assert spec.base_plant["m"] == 1.0 and spec.base_plant["tau_motor"] == 0.05 and spec.base_plant["n_sub"] == 5
+    assert spec.base_plant["b_amp_3"] == profiles.physical_faults(SIH)["b_amp_3"]
+    assert spec.base_controller["dob_tau"] == 0.05 and spec.base_controller == ssv.read(SIH_PROFILE)
+    with pytest.raises(ValueError, match=r"profile = 'paper': a vehicle or controller profile of one's own"):
+        load_spec(ROOT / "campaigns" / "rho_severity.toml", vehicle=SIH)

@@ -184,12 +184,15 @@ class _Checker:
             raise self.error(f"{where} has unknown key(s) {', '.join(hints)}; valid keys: {sorted(known)}")
 
 
-def parse_spec(text: str, *, source: str = "", profile: str | None = None) -> CampaignSpec:
+def parse_spec(text: str, *, source: str = "", profile: str | None = None, vehicle: str | None = None,
+               controller_profile: str | None = None) -> CampaignSpec:
     """Parse and check a campaign spec; SpecError (a ValueError) names the file, the field, its
     value and what is valid. `profile` (the CLI's --profile) runs the same cases from another
     profile's start values: it replaces [campaign] profile, and the name's leading
     "<spec profile>_" becomes "<profile>_" (else "<profile>_" is prepended), so
-    flight_rotor_loss.toml with profile x500 is the campaign x500_rotor_loss."""
+    flight_rotor_loss.toml with profile x500 is the campaign x500_rotor_loss. `vehicle` and
+    `controller_profile` (files or shipped names) replace those parts of that profile
+    (profiles.with_files), and the campaign is named after the result (px4_sih_quadx_trigger)."""
     ck = _Checker(source)
     try:
         data = tomllib.loads(text)
@@ -229,11 +232,16 @@ def parse_spec(text: str, *, source: str = "", profile: str | None = None) -> Ca
     prof = camp.get("profile", "paper")
     if prof not in PROFILES:
         raise ck.error(f"[campaign] profile = {prof!r} is not one of {PROFILES}")
-    if profile is not None and profile != prof:
-        if profile not in PROFILES:
-            raise SpecError(f"--profile {profile!r} is not one of {PROFILES}")
-        name = f"{profile}_{name[len(prof) + 1:] if name.startswith(prof + '_') else name}"
-        prof = profile
+    if profile is not None and profile not in PROFILES:
+        raise SpecError(f"--profile {profile!r} is not one of {PROFILES}")
+    target = profile or prof
+    if vehicle is not None or controller_profile is not None:
+        from ..study.profiles import with_files
+        target = with_files(target, vehicle=vehicle, controller_profile=controller_profile)
+    label = getattr(target, "name", target)
+    if label != prof:
+        name = f"{label}_{name[len(prof) + 1:] if name.startswith(prof + '_') else name}"
+    prof = target
     metrics = camp.get("metrics", list(CampaignSpec.metrics))
     if not isinstance(metrics, list) or not metrics or any(m not in METRICS for m in metrics):
         raise ck.error(f"[campaign] metrics = {metrics!r}: each must be one of {METRICS}")
@@ -301,17 +309,18 @@ def parse_spec(text: str, *, source: str = "", profile: str | None = None) -> Ca
     sc = scenario(prof, t_stop=t_stop, h=h, plant=base.get("plant", {}), controller=base.get("controller", {}))
     return CampaignSpec(name=name, t_stop=t_stop, h=h, axes=tuple(axes), mode=mode, samples=samples,
                         seed=seed, t_settle=t_settle, metrics=tuple(metrics),
-                        base_plant=sc.plant, base_controller=sc.controller, source=source, profile=prof)
+                        base_plant=sc.plant, base_controller=sc.controller, source=source, profile=sc.profile)
 
 
-def load_spec(path: str | Path, profile: str | None = None) -> CampaignSpec:
+def load_spec(path: str | Path, profile: str | None = None, vehicle: str | None = None,
+              controller_profile: str | None = None) -> CampaignSpec:
     path = Path(path)
     try:
         text = path.read_text()
     except (FileNotFoundError, IsADirectoryError, PermissionError, UnicodeDecodeError) as e:
         raise SpecError(f"campaign spec {path}: cannot be read ({type(e).__name__}: "
                         f"{getattr(e, 'strerror', None) or e})") from None
-    return parse_spec(text, source=str(path), profile=profile)
+    return parse_spec(text, source=str(path), profile=profile, vehicle=vehicle, controller_profile=controller_profile)
 
 
 # ----------------------------------------------------------------------------- against the FMUs

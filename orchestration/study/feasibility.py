@@ -407,7 +407,7 @@ def cmd_feasibility(args) -> int:
 
     if args.prediction is not None and args.causal is None:
         raise ValueError(f"--prediction {args.prediction} needs --causal (it says how the causal plan predicts)")
-    spec = load_spec(args.spec, profile=args.profile)
+    spec = load_spec(args.spec, profile=args.profile, vehicle=args.vehicle, controller_profile=args.controller_profile)
     rows = campaign_rows(spec, lp_h=args.least_error, causal=args.causal, prediction=args.prediction or "present")
     if args.json:  # one document: written when every case is done
         print(json.dumps(list(rows), indent=1, default=float))
@@ -447,6 +447,8 @@ def register(subparsers) -> None:
     p.add_argument("spec", help="campaign spec, e.g. campaigns/flight_rotor_loss.toml")
     p.add_argument("--json", action="store_true", help="one JSON record per case instead of text")
     p.add_argument("--profile", choices=PROFILES, help="the spec's cases from this profile (as quadfmu campaign --profile)")
+    p.add_argument("--vehicle", metavar="VEHICLE", help="a rotor vehicle of your own (an .ssv file) in place of the profile's")
+    p.add_argument("--controller-profile", metavar="PROFILE", help="a controller profile of your own (an .ssv file)")
     step = _ranged(float, "a number", lambda v: 0 < v <= 1, "(0, 1] s")
     p.add_argument("--least-error", type=step, nargs="?", const=0.05, default=None, metavar="H",
                    help="also the least error any controller could reach with foresight, after t_settle: a "
