@@ -70,7 +70,7 @@ def cmd_build(args) -> int:
 def _scenarios_from(args) -> list[tuple[Scenario, Path]]:
     """(scenario, output folder) per profile asked for: the paper's in --output itself, the
     flight's in --output/flight."""
-    from .study.profiles import scenario, with_files
+    from .study.profiles import chosen, scenario
 
     plant, controller = parse_overrides(args.set)
     if "trigger" in controller:  # each mode's runs set it, so a --set would be overwritten unseen
@@ -82,8 +82,8 @@ def _scenarios_from(args) -> list[tuple[Scenario, Path]]:
         controller.setdefault("scheme", args.scheme)
     names = ("paper", "flight") if args.profile == "both" else (args.profile,)
     if args.vehicle or args.controller_profile:  # your own vehicle: one rotor profile, parts replaced
-        names = (with_files("x500" if args.profile == "both" else args.profile, vehicle=args.vehicle,
-                            controller_profile=args.controller_profile),)
+        names = (chosen(None if args.profile == "both" else args.profile, vehicle=args.vehicle,
+                        controller_profile=args.controller_profile),)
     out = Path(args.output)
     return [(scenario(name, t_stop=args.stop_time, h=args.step, plant=plant, controller=controller,
                       coupling=args.coupling), out if name == "paper" else out / getattr(name, "name", name))

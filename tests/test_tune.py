@@ -195,3 +195,21 @@ def test_a_campaign_spec_takes_ones_own_vehicle_and_profile():
     assert spec.base_controller["dob_tau"] == 0.05 and spec.base_controller == ssv.read(SIH_PROFILE)
     with pytest.raises(ValueError, match=r"profile = 'paper': a vehicle or controller profile of one's own"):
         load_spec(ROOT / "campaigns" / "rho_severity.toml", vehicle=SIH)
+
+
+def test_an_ssp_archive_carries_ones_own_vehicle_and_profile(fmu_dir, tmp_path):
+    """quadfmu export-ssp (and build-container) --vehicle/--controller-profile: the archive is named
+    after the profile and binds the files' start values; run through the master, the SIH vehicle
+    flies it (Jacobi, 5 ms, 20 s: every error after 12 s under 0.05)."""
+    from orchestration.interop.ssp import read_ssp, run_ssp
+    from orchestration.study.results import channel_metrics
+
+    assert main(["--fmu-dir", str(fmu_dir), "export-ssp", "--vehicle", SIH, "--controller-profile",
+                 str(SIH_PROFILE)]) == 0
+    path = fmu_dir / "QuadrotorClosedLoop_px4_sih_quadx.ssp"
+    params = {c.name: c.parameters for c in read_ssp(path).components}
+    assert params["plant"]["m"] == 1.0 and params["plant"]["tau_motor"] == 0.05
+    assert params["controller"]["dob_tau"] == 0.05 and params["controller"]["wn_d"] == ssv.read(SIH_PROFILE)["wn_d"]
+    m = channel_metrics(run_ssp(path)[:-1], t_settle=12.0)
+    assert all(m[c]["max_abs_after"] < 0.05 for c in m), m
+    assert main(["export-ssp", "--profile", "paper", "--vehicle", SIH, "-o", str(tmp_path / "a.ssp")]) == 2

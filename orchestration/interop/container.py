@@ -160,11 +160,12 @@ def _plain_string_starts(xml: bytes) -> bytes:
 
 def cmd_build_container(args) -> int:
     from ..fmi.fmubuild import validate
-    from ..study.profiles import scenario
+    from ..study.profiles import chosen, scenario
     from ..study.scenario import parse_overrides
 
     plant, controller = parse_overrides(args.set)
-    sc = scenario(args.profile, h=args.step, plant=plant, controller=controller)
+    prof = chosen(args.profile, vehicle=args.vehicle, controller_profile=args.controller_profile)
+    sc = scenario(prof, h=args.step, plant=plant, controller=controller)
     path = build_closed_loop_fmu(args.dest, fmu_dir=args.fmu_dir, scenario=sc, fmi=int(args.fmi))
     problems = validate(path)
     print(f"{path}: {'valid' if not problems else 'INVALID'} ({sc.profile} profile, {sc.h:g} s step, "
@@ -182,10 +183,16 @@ def register(subparsers) -> None:
 
     c = subparsers.add_parser("build-container",
                               help="one closed-loop FMU (plant + controller, Jacobi) that fmpy simulate can run")
-    c.add_argument("--profile", choices=PROFILES, default="paper",
+    c.add_argument("--profile", choices=PROFILES, default=None,
                    help="whose start values the container embeds: the paper's profile on the paper's plant "
                         "(default), the flight profile on the physical vehicle, or an x500 profile on the PX4 "
                         "x500 (orchestration/study/profiles.py)")
+    c.add_argument("--vehicle", metavar="VEHICLE",
+                   help="a rotor vehicle of your own (an .ssv file) or a shipped one, in place of the profile's "
+                        "(--profile then defaults to x500)")
+    c.add_argument("--controller-profile", metavar="PROFILE",
+                   help="a controller profile of your own (an .ssv file, e.g. from quadfmu tune) or a shipped one, "
+                        "in place of the profile's; the container is named after it")
     c.add_argument("--step", type=float, default=None,
                    help="the container's internal step in s (default: the profile's, 0.001 paper, 0.005 the others)")
     c.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",

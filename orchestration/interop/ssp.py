@@ -484,10 +484,16 @@ def register(subparsers) -> None:
     # the global `quadfmu --fmu-dir DIR export-ssp` works too: SUPPRESS keeps this one from resetting it
     p.add_argument("--fmu-dir", default=argparse.SUPPRESS,
                    help="folder of the FMUs, built there when missing (default: the global --fmu-dir, fmus)")
-    p.add_argument("--profile", choices=PROFILES, default="paper",
+    p.add_argument("--profile", choices=PROFILES, default=None,
                    help="whose start values the archive embeds: the paper's profile (default), the flight "
                         "profile on the physical vehicle or the x500 profile on the PX4 x500 "
                         "(orchestration/study/profiles.py)")
+    p.add_argument("--vehicle", metavar="VEHICLE",
+                   help="a rotor vehicle of your own (an .ssv file) or a shipped one, in place of the profile's "
+                        "(--profile then defaults to x500)")
+    p.add_argument("--controller-profile", metavar="PROFILE",
+                   help="a controller profile of your own (an .ssv file, e.g. from quadfmu tune) or a shipped one, "
+                        "in place of the profile's; the archive is named after it")
     p.add_argument("--stop-time", type=float, default=20.0, help="DefaultExperiment stopTime in s (default %(default)s)")
     p.add_argument("--step", type=float, default=None,
                    help="fixed step in s (OSP annotation; default: the profile's, 0.001 paper, 0.005 flight and x500)")
@@ -497,12 +503,13 @@ def register(subparsers) -> None:
 
 
 def _cmd_export_ssp(args) -> int:
-    from ..study.profiles import scenario
+    from ..study.profiles import chosen, scenario
     from ..study.scenario import parse_overrides
 
     plant, controller = parse_overrides(args.set)
-    sc = scenario(args.profile, h=args.step, plant=plant, controller=controller)
-    output = args.output or default_archive(".ssp", args.profile, int(args.fmi), args.fmu_dir)
+    prof = chosen(args.profile, vehicle=args.vehicle, controller_profile=args.controller_profile)
+    sc = scenario(prof, h=args.step, plant=plant, controller=controller)
+    output = args.output or default_archive(".ssp", sc.profile, int(args.fmi), args.fmu_dir)
     path = export_ssp(output, fmu_dir=args.fmu_dir, t_stop=args.stop_time, h=sc.h, scenario=sc, fmi=int(args.fmi))
     print(f"wrote {path}")
     return 0

@@ -181,6 +181,16 @@ def with_files(base: str, *, vehicle: Optional[str] = None, controller_profile: 
     return q
 
 
+def chosen(profile: Optional[str], *, vehicle: Optional[str] = None, controller_profile: Optional[str] = None,
+           default: str = "paper") -> "str | Profile":
+    """What a command runs: `profile` (`default` when not given), or, with a vehicle and/or a
+    controller profile of one's own, that rotor profile (x500 when not given) with those parts
+    replaced (with_files)."""
+    if vehicle is None and controller_profile is None:
+        return profile or default
+    return with_files(profile or "x500", vehicle=vehicle, controller_profile=controller_profile)
+
+
 def vehicle_start_values(vehicle: str, h: float) -> dict:
     """The plant's start values of a rotor vehicle in its physical scenario at communication step h."""
     return {**load_vehicle(vehicle), **physical_faults(vehicle), "n_sub": max(1, math.ceil(h / PLANT_SUBSTEP - 1e-9))}
