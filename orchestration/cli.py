@@ -390,6 +390,19 @@ positive_int = _ranged(int, "an integer", lambda v: v >= 1, "1, 2, 3, ...")
 nonnegative_int = _ranged(int, "an integer", lambda v: v >= 0, "0, 1, 2, ...")
 
 
+def own_vehicle_options(parser, *, base: str, named: str = "") -> None:
+    """--vehicle and --controller-profile (README, "Your own vehicle"), for every command that runs
+    or writes a rotor profile; `base` says which profile they replace parts of, `named` what is
+    named after the result."""
+    parser.add_argument("--vehicle", metavar="VEHICLE",
+                        help="a rotor vehicle of your own (an .ssv file, e.g. examples/px4_sih_quadx/vehicle.ssv) "
+                             f"or a shipped one, in place of the profile's ({base}); its scenario is scaled to "
+                             "its authority")
+    parser.add_argument("--controller-profile", metavar="PROFILE",
+                        help="a controller profile of your own (an .ssv file, e.g. from quadfmu tune) or a shipped "
+                             f"one, in place of the profile's{'; ' + named if named else ''}")
+
+
 def make_parser() -> argparse.ArgumentParser:
     from .study.profiles import PROFILES
 
@@ -432,13 +445,7 @@ def make_parser() -> argparse.ArgumentParser:
                    help="FMI version of the pair: 2.0 (NAME.fmu, default) or 3.0 (NAME_fmi3.fmu, docs/FMI3.md)")
     s.add_argument("--set", action="append", metavar="COMP.NAME=VALUE",
                    help="FMU parameter override, e.g. --set controller.mu_1=0.3 --set plant.rho_4=0.6; NAME_* sets the six channels NAME_1..NAME_6")
-    s.add_argument("--vehicle", metavar="VEHICLE",
-                   help="a rotor vehicle of your own (an .ssv file, e.g. examples/px4_sih_quadx/vehicle.ssv) or a "
-                        "shipped one, in place of the profile's; its scenario is scaled to its authority")
-    s.add_argument("--controller-profile", metavar="PROFILE",
-                   help="a controller profile of your own (an .ssv file, e.g. from quadfmu tune) or a shipped one, in "
-                        "place of the profile's. With either option, --profile is the rotor profile they replace "
-                        "parts of (default then: x500)")
+    own_vehicle_options(s, base="--profile's, x500 when not given", named="the results folder is named after it")
     s.add_argument("--output", "-o", type=folder, default="results", help="output folder (default: %(default)s)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress output")
@@ -481,12 +488,8 @@ def make_parser() -> argparse.ArgumentParser:
                    help="run the spec's cases from this profile instead of its [campaign] profile; the "
                         "campaign is then named PROFILE_REST (e.g. flight_rotor_loss.toml --profile x500: "
                         "x500_rotor_loss)")
-    c.add_argument("--vehicle", metavar="VEHICLE",
-                   help="a rotor vehicle of your own (an .ssv file) or a shipped one, in place of the profile's "
-                        "(the spec's, or --profile's); its scenario is scaled to its authority")
-    c.add_argument("--controller-profile", metavar="PROFILE",
-                   help="a controller profile of your own (an .ssv file, e.g. from quadfmu tune) or a shipped one, "
-                        "in place of the profile's; the campaign is named after it (e.g. px4_sih_quadx_trigger)")
+    own_vehicle_options(c, base="the spec's, or --profile's",
+                        named="the campaign is named after it (e.g. px4_sih_quadx_trigger)")
     c.add_argument("--scheduler", help="existing dask scheduler, e.g. tcp://HOST:8786 (default: a local cluster)")
     c.add_argument("--workers", type=positive_int, help="local worker processes (default: one per core)")
     c.add_argument("--max-cases", type=positive_int, help="run at most this many new cases (resume later)")

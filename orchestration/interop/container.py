@@ -179,7 +179,7 @@ def register(subparsers) -> None:
     """Add `quadfmu build-container [--profile P] [--step H] [--set C.N=V] [--dest PATH] [--fmi 2|3]`
     (uses the global --fmu-dir)."""
     from ..study.profiles import PROFILES
-    from ..cli import output_file
+    from ..cli import output_file, own_vehicle_options
 
     c = subparsers.add_parser("build-container",
                               help="one closed-loop FMU (plant + controller, Jacobi) that fmpy simulate can run")
@@ -187,12 +187,7 @@ def register(subparsers) -> None:
                    help="whose start values the container embeds: the paper's profile on the paper's plant "
                         "(default), the flight profile on the physical vehicle, or an x500 profile on the PX4 "
                         "x500 (orchestration/study/profiles.py)")
-    c.add_argument("--vehicle", metavar="VEHICLE",
-                   help="a rotor vehicle of your own (an .ssv file) or a shipped one, in place of the profile's "
-                        "(--profile then defaults to x500)")
-    c.add_argument("--controller-profile", metavar="PROFILE",
-                   help="a controller profile of your own (an .ssv file, e.g. from quadfmu tune) or a shipped one, "
-                        "in place of the profile's; the container is named after it")
+    own_vehicle_options(c, base="--profile's, x500 when not given", named="the container is named after it")
     c.add_argument("--step", type=float, default=None,
                    help="the container's internal step in s (default: the profile's, 0.001 paper, 0.005 the others)")
     c.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",

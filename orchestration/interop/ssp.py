@@ -470,7 +470,7 @@ def _libcosim_samples(observer, slave_index, reference, vtype, count):
 def register(subparsers) -> None:
     """Add the `export-ssp` subcommand to an argparse subparsers object (cli.py wires it)."""
     from ..study.profiles import PROFILES
-    from ..cli import output_file
+    from ..cli import output_file, own_vehicle_options
 
     p = subparsers.add_parser(
         "export-ssp", help="write the paper's closed loop as an SSP 1.0 archive",
@@ -488,12 +488,7 @@ def register(subparsers) -> None:
                    help="whose start values the archive embeds: the paper's profile (default), the flight "
                         "profile on the physical vehicle or the x500 profile on the PX4 x500 "
                         "(orchestration/study/profiles.py)")
-    p.add_argument("--vehicle", metavar="VEHICLE",
-                   help="a rotor vehicle of your own (an .ssv file) or a shipped one, in place of the profile's "
-                        "(--profile then defaults to x500)")
-    p.add_argument("--controller-profile", metavar="PROFILE",
-                   help="a controller profile of your own (an .ssv file, e.g. from quadfmu tune) or a shipped one, "
-                        "in place of the profile's; the archive is named after it")
+    own_vehicle_options(p, base="--profile's, x500 when not given", named="the archive is named after it")
     p.add_argument("--stop-time", type=float, default=20.0, help="DefaultExperiment stopTime in s (default %(default)s)")
     p.add_argument("--step", type=float, default=None,
                    help="fixed step in s (OSP annotation; default: the profile's, 0.001 paper, 0.005 flight and x500)")

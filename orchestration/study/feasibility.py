@@ -435,7 +435,7 @@ def cmd_feasibility(args) -> int:
 
 def register(subparsers) -> None:
     """Add the `feasibility` subcommand (cli.py wires it)."""
-    from ..cli import _ranged
+    from ..cli import _ranged, own_vehicle_options
     from .profiles import PROFILES
 
     p = subparsers.add_parser(
@@ -447,8 +447,7 @@ def register(subparsers) -> None:
     p.add_argument("spec", help="campaign spec, e.g. campaigns/flight_rotor_loss.toml")
     p.add_argument("--json", action="store_true", help="one JSON record per case instead of text")
     p.add_argument("--profile", choices=PROFILES, help="the spec's cases from this profile (as quadfmu campaign --profile)")
-    p.add_argument("--vehicle", metavar="VEHICLE", help="a rotor vehicle of your own (an .ssv file) in place of the profile's")
-    p.add_argument("--controller-profile", metavar="PROFILE", help="a controller profile of your own (an .ssv file)")
+    own_vehicle_options(p, base="the spec's, or --profile's")
     step = _ranged(float, "a number", lambda v: 0 < v <= 1, "(0, 1] s")
     p.add_argument("--least-error", type=step, nargs="?", const=0.05, default=None, metavar="H",
                    help="also the least error any controller could reach with foresight, after t_settle: a "
