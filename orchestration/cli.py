@@ -431,7 +431,8 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--profile", choices=("both", *PROFILES), default="both",
                    help="paper: the reproduction (channel plant, h = 1 ms); flight: the physical vehicle "
                         "(rotor plant, flight.ssv, h = 5 ms); x500: the PX4 x500 (x500.ssv, h = 5 ms); "
-                        "default: both (paper and flight), side by side")
+                        "x500_exact: the x500 with lower trigger thresholds; default: both (paper and flight), "
+                        "side by side")
     s.add_argument("--stop-time", type=positive_float, default=STOP_TIME, help="s (default: %(default)s)")
     s.add_argument("--step", type=positive_float, default=None,
                    help="communication step, s (default: the profile's, 0.001 paper, 0.005 flight)")
@@ -445,7 +446,8 @@ def make_parser() -> argparse.ArgumentParser:
                    help="FMI version of the pair: 2.0 (NAME.fmu, default) or 3.0 (NAME_fmi3.fmu, docs/FMI3.md)")
     s.add_argument("--set", action="append", metavar="COMP.NAME=VALUE",
                    help="FMU parameter override, e.g. --set controller.mu_1=0.3 --set plant.rho_4=0.6; NAME_* sets the six channels NAME_1..NAME_6")
-    own_vehicle_options(s, base="--profile's, x500 when not given", named="the results folder is named after it")
+    own_vehicle_options(s, base="--profile's; x500 when --profile is both, and then only that one runs",
+                        named="the results folder is named after its ssv:ParameterSet name")
     s.add_argument("--output", "-o", type=folder, default="results", help="output folder (default: %(default)s)")
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress output")
@@ -489,7 +491,7 @@ def make_parser() -> argparse.ArgumentParser:
                         "campaign is then named PROFILE_REST (e.g. flight_rotor_loss.toml --profile x500: "
                         "x500_rotor_loss)")
     own_vehicle_options(c, base="the spec's, or --profile's",
-                        named="the campaign is named after it (e.g. px4_sih_quadx_trigger)")
+                        named="the campaign is named after its ssv:ParameterSet name (e.g. px4_sih_quadx_trigger)")
     c.add_argument("--scheduler", help="existing dask scheduler, e.g. tcp://HOST:8786 (default: a local cluster)")
     c.add_argument("--workers", type=positive_int, help="local worker processes (default: one per core)")
     c.add_argument("--max-cases", type=positive_int, help="run at most this many new cases (resume later)")

@@ -213,3 +213,35 @@ def test_an_ssp_archive_carries_ones_own_vehicle_and_profile(fmu_dir, tmp_path):
     m = channel_metrics(run_ssp(path)[:-1], t_settle=12.0)
     assert all(m[c]["max_abs_after"] < 0.05 for c in m), m
     assert main(["export-ssp", "--profile", "paper", "--vehicle", SIH, "-o", str(tmp_path / "a.ssp")]) == 2
+
+
+@pytest.mark.parametrize("name, message", [
+    ("../../escaped", r"its name '\.\./\.\./escaped' \(the ssv:ParameterSet name\) is not a plain name"),
+    ("my ctrl", r"its name 'my ctrl' .* is not a plain name"),
+    ("flight", r"its name 'flight' is the shipped controller profile 'flight''s; give the file a name of its own"),
+])
+def test_a_profile_file_is_named_plainly_and_not_as_a_shipped_one(name, message, tmp_path):
+    """Found by trying: the ParameterSet name names the results folder, the archive and the
+    container's model identifier, so '../../escaped' wrote outside -o, and a file named 'flight'
+    took the shipped flight profile's folder on that vehicle."""
+    ctrl = tmp_path / "c.ssv"
+    ssv.write(ctrl, ssv.read(SIH_PROFILE), name=name)
+    with pytest.raises(ValueError, match=message):
+        profiles.with_files("x500", vehicle=SIH, controller_profile=str(ctrl))
+    assert main(["simulate", "--vehicle", SIH, "--controller-profile", str(ctrl), "-o", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o").exists() and not (tmp_path / "escaped").exists()
+    # the shipped file itself, by its path, is that profile
+    shipped = str(ROOT / "controller_fmu" / "profiles" / "flight.ssv")
+    assert profiles.with_files("flight", controller_profile=shipped) is profiles.FLIGHT
+
+
+def test_a_profile_file_with_a_name_the_fmu_lacks_is_refused_before_any_folder(tmp_path):
+    """Found by trying: an unknown parameter was refused only when the FMU was instantiated, after
+    the results folder was made and an earlier run's result.csv removed."""
+    ctrl = tmp_path / "c.ssv"
+    ssv.write(ctrl, {**ssv.read(SIH_PROFILE), "bogus": 1.0}, name="c")
+    with pytest.raises(ValueError, match=r"controller profile '.*c\.ssv': bogus is not a parameter of the controller FMU"):
+        profiles.with_files("x500", vehicle=SIH, controller_profile=str(ctrl))
+    with pytest.raises(ValueError, match=r"controller profile '.*vehicle\.ssv': .* are not a parameter of the controller FMU"):
+        profiles.with_files("x500", vehicle=SIH, controller_profile=SIH)  # a vehicle file in its place
+    assert main(["feasibility", str(ROOT / "campaigns" / "flight_rotor_loss.toml"), "--controller-profile", str(ctrl)]) == 2

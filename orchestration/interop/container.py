@@ -187,7 +187,7 @@ def register(subparsers) -> None:
                    help="whose start values the container embeds: the paper's profile on the paper's plant "
                         "(default), the flight profile on the physical vehicle, or an x500 profile on the PX4 "
                         "x500 (orchestration/study/profiles.py)")
-    own_vehicle_options(c, base="--profile's, x500 when not given", named="the container is named after it")
+    own_vehicle_options(c, base="--profile's, x500 when not given", named="the container is named after its ssv:ParameterSet name")
     c.add_argument("--step", type=float, default=None,
                    help="the container's internal step in s (default: the profile's, 0.001 paper, 0.005 the others)")
     c.add_argument("--set", action="append", default=[], metavar="COMPONENT.NAME=VALUE",

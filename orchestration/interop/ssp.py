@@ -6,8 +6,8 @@ resources/. The .ssd holds:
 - their connectors: every output, the inputs that a connection drives, and a `parameter`
   connector for each bound parameter;
 - `orchestration.study.scenario.CONNECTIONS`;
-- one inline ParameterSet per component (plant form=channel, controller
-  internal_reference=true, plus any overrides);
+- one inline ParameterSet per component (the profile's start values: plant form=channel for the
+  paper's, a rotor vehicle for the others; controller internal_reference=true, plus any overrides);
 - DefaultExperiment start/stop, with the step size in the OSP annotation that libcosim reads
   (`osp:FixedStepAlgorithm baseStepSize`). SSP 1.0 itself has no field for a step size.
 
@@ -475,7 +475,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "export-ssp", help="write the paper's closed loop as an SSP 1.0 archive",
         description="Write the closed loop (both FMUs, their connections and the scenario's "
-                    "parameters: plant form=channel, controller internal_reference=true) as an SSP 1.0 archive.")
+                    "parameters: the profile's start values, and controller internal_reference=true) as an SSP 1.0 archive.")
     p.add_argument("--output", "-o", default=None, type=output_file,
                    help=f"archive to write (default {default_archive('[_PROFILE][_fmi3].ssp', folder='FMU_DIR')}, in "
                         "--fmu-dir: the profile's name except for paper, _fmi3 with --fmi 3)")
@@ -488,7 +488,7 @@ def register(subparsers) -> None:
                    help="whose start values the archive embeds: the paper's profile (default), the flight "
                         "profile on the physical vehicle or the x500 profile on the PX4 x500 "
                         "(orchestration/study/profiles.py)")
-    own_vehicle_options(p, base="--profile's, x500 when not given", named="the archive is named after it")
+    own_vehicle_options(p, base="--profile's, x500 when not given", named="the archive is named after its ssv:ParameterSet name")
     p.add_argument("--stop-time", type=float, default=20.0, help="DefaultExperiment stopTime in s (default %(default)s)")
     p.add_argument("--step", type=float, default=None,
                    help="fixed step in s (OSP annotation; default: the profile's, 0.001 paper, 0.005 flight and x500)")

@@ -20,7 +20,9 @@ and Table 1's disturbance waveforms at 10 % of it.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Optional
 
 from controller_fmu import profiles as controller_profiles
@@ -29,7 +31,7 @@ from plant_fmu import vehicles
 from plant_fmu.parameters import PlantParameters
 
 from ..fmi.master import check_step
-from .start_values import check_core_values
+from .start_values import check_parameter_file
 from .scenario import STEP, STOP_TIME, Scenario
 
 PROFILES = ("paper", "flight", "x500", "x500_exact")
@@ -150,9 +152,31 @@ def load_vehicle(ref: str) -> dict:
     for k in VEHICLE_KEYS:
         if k != "layout" and (isinstance(v[k], bool) or not isinstance(v[k], (int, float))):
             raise ValueError(f"vehicle {ref!r}: {k} = {v[k]!r} is not a number (an ssv:Real)")
-    check_core_values("plant", v)  # the plant's own checks: value, parameter, valid range
+    check_parameter_file("vehicle", ref, "plant", v)  # the plant's own names and checks
     authority(v)  # refuses a vehicle whose rotors cannot carry it
     return {**v, "form": "rigid_body", "actuation": "rotors"}
+
+
+NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")  # what names folders, archives and FMU model identifiers
+
+
+def _label(kind: str, ref: str, shipped) -> tuple[str, str]:
+    """(the name, the reference to load) of a vehicle or controller profile: a shipped one by its
+    name, or an .ssv file by its ssv:ParameterSet name, which must be a plain name (it names
+    results folders, archives and FMUs) and not a shipped one's, unless the file is that one."""
+    if not ref.endswith(".ssv"):
+        return ref, ref
+    name = ssv.set_name(ref)
+    if not NAME.fullmatch(name):
+        raise ValueError(f"{kind} {ref!r}: its name {name!r} (the ssv:ParameterSet name) is not a plain name: "
+                         "letters, digits and '_', not starting with a digit (it names the results, archives "
+                         "and FMUs)")
+    if name in shipped.names():
+        if Path(ref).resolve() == shipped.path(name).resolve():
+            return name, name  # the shipped file itself, by its path
+        raise ValueError(f"{kind} {ref!r}: its name {name!r} is the shipped {kind} {name!r}'s; give the file "
+                         "a name of its own (the ssv:ParameterSet name)")
+    return name, ref
 
 
 def with_files(base: str, *, vehicle: Optional[str] = None, controller_profile: Optional[str] = None) -> Profile:
@@ -167,15 +191,17 @@ def with_files(base: str, *, vehicle: Optional[str] = None, controller_profile: 
     vehicle = p.vehicle if vehicle is None else str(vehicle)
     ctrl = p.controller_profile if controller_profile is None else str(controller_profile)
     load_vehicle(vehicle)
-    check_core_values("controller", controller_profiles.load(ctrl))  # a bad file is named before any run
+    # a bad file is named before any run (and before any folder is made)
+    check_parameter_file("controller profile", ctrl, "controller", controller_profiles.load(ctrl))
+    vehicle, ctrl = _label("vehicle", vehicle, vehicles), _label("controller profile", ctrl, controller_profiles)
     # named by the parameter sets' own names: the controller profile's, and the vehicle's when the
     # profile is a shipped one on another vehicle (x500 on px4_sih_quadx: "x500_on_px4_sih_quadx")
-    if (vehicle, ctrl) == (p.vehicle, p.controller_profile):
+    if (vehicle[0], ctrl[0]) == (p.vehicle, p.controller_profile):
         return p
-    label = lambda ref: ssv.set_name(ref) if ref.endswith(".ssv") else ref  # noqa: E731
-    name = label(ctrl)
+    name = ctrl[0]
     if name in _BY_NAME:  # a shipped profile's name stays that profile's
-        name = f"{name}_on_{label(vehicle)}"
+        name = f"{name}_on_{vehicle[0]}"
+    vehicle, ctrl = vehicle[1], ctrl[1]
     q = Profile(name, f"controller profile {ctrl} on vehicle {vehicle} (rigid body, 4 rotors)", p.h, vehicle, ctrl)
     _CUSTOM[name] = q
     return q

@@ -29,3 +29,25 @@ def check_core_values(comp: str, overrides: Mapping[str, object]) -> None:
     names = {f.name for f in dataclasses.fields(cls)}
     known = {k: v for k, v in overrides.items() if k in names or k.rpartition("_")[0] in names}
     replace_flat(cls(), known)
+
+
+def parameter_names(comp: str) -> frozenset[str]:
+    """The names of component `comp`'s FMU parameters, from its adapter's variable table."""
+    if comp == "plant":
+        from plant_fmu.adapter import QuadrotorPlantAdapter as adapter
+    else:
+        from controller_fmu.adapter import EventTriggeredControllerAdapter as adapter
+    return frozenset(v.name for v in adapter.VARIABLES if v.causality == "parameter")
+
+
+def check_parameter_file(kind: str, ref: str, comp: str, values: Mapping[str, object]) -> None:
+    """A parameter file of one's own for `comp` (a vehicle, a controller profile): every name is a
+    parameter of the FMU and every value passes the core's checks; ValueError naming the file."""
+    unknown = sorted(set(values) - parameter_names(comp))
+    if unknown:
+        raise ValueError(f"{kind} {ref!r}: {', '.join(unknown)} {'is' if len(unknown) == 1 else 'are'} not "
+                         f"a parameter of the {comp} FMU")
+    try:
+        check_core_values(comp, values)
+    except ValueError as e:
+        raise ValueError(f"{kind} {ref!r}: {e}") from None

@@ -28,7 +28,6 @@ import logging
 import math
 import os
 import random
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
@@ -39,7 +38,7 @@ from controller_fmu import profiles as controller_profiles
 from fmu_common import ssv
 
 from .. import sigint
-from .profiles import Profile, _vehicle_g_i, load_vehicle, profile, vehicle_start_values
+from .profiles import NAME, Profile, _vehicle_g_i, load_vehicle, profile, vehicle_start_values
 from .scenario import CHANNELS, PAPER_TABLE2_ETC, Scenario
 
 log = logging.getLogger(__name__)
@@ -247,9 +246,9 @@ def cmd_tune(args) -> int:
     vehicle = args.vehicle
     load_vehicle(vehicle)  # a bad file is named before the search
     name = args.name or (ssv.set_name(vehicle) if vehicle.endswith(".ssv") else vehicle)
-    if not re.fullmatch(r"[A-Za-z_][\w.-]*", name):
-        raise ValueError(f"--name {name!r}: a profile's name is letters, digits, '_', '.' and '-', "
-                         "starting with a letter or '_'")
+    if not NAME.fullmatch(name):
+        raise ValueError(f"--name {name!r} (default: the vehicle's ssv:ParameterSet name): a profile's name is "
+                         "letters, digits and '_', not starting with a digit (it names results, archives and FMUs)")
     out = args.output or f"{name}_controller.ssv"
     if not out.endswith(".ssv"):
         raise ValueError(f"--output {out!r}: a controller profile is an .ssv file (--controller-profile "
