@@ -86,14 +86,15 @@ def _disturbance_amplitude(i: int) -> float:
     return DISTURBANCE_FRACTION * AUTHORITY[i] * PlantParameters().g_i[i]
 
 
-def physical_faults(vehicle: str = "paper_x") -> dict:
-    """The physical scenario's faults and disturbances for a vehicle, as plant FMU start values.
-    paper_x keeps its constants AUTHORITY (every flight number in the evidence was made with them;
+def physical_faults(vehicle: str = "paper_x", values: Optional[dict] = None) -> dict:
+    """The physical scenario's faults and disturbances for a vehicle, as plant FMU start values
+    (`values`: the vehicle's, when the caller has loaded them already). paper_x keeps its
+    constants AUTHORITY (every flight number in the evidence was made with them;
     tests/test_profiles.py checks them against authority()); any other vehicle gets authority()."""
     if vehicle == "paper_x":
         auth, acc = AUTHORITY, [_disturbance_amplitude(i) for i in range(6)]
     else:
-        v = load_vehicle(vehicle)
+        v = load_vehicle(vehicle) if values is None else values
         auth = authority(v)
         acc = [DISTURBANCE_FRACTION * A * g for A, g in zip(auth, _vehicle_g_i(v))]
     out: dict = {}
@@ -219,7 +220,8 @@ def chosen(profile: Optional[str], *, vehicle: Optional[str] = None, controller_
 
 def vehicle_start_values(vehicle: str, h: float) -> dict:
     """The plant's start values of a rotor vehicle in its physical scenario at communication step h."""
-    return {**load_vehicle(vehicle), **physical_faults(vehicle), "n_sub": max(1, math.ceil(h / PLANT_SUBSTEP - 1e-9))}
+    v = load_vehicle(vehicle)
+    return {**v, **physical_faults(vehicle, v), "n_sub": max(1, math.ceil(h / PLANT_SUBSTEP - 1e-9))}
 
 
 def plant_start_values(p: Profile, h: float) -> dict:

@@ -8,6 +8,7 @@ the core's message (value, parameter, valid range) before anything is written.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Mapping
 
 
@@ -31,6 +32,7 @@ def check_core_values(comp: str, overrides: Mapping[str, object]) -> None:
     replace_flat(cls(), known)
 
 
+@functools.lru_cache(maxsize=None)  # the adapters' tables do not change in a process
 def parameter_names(comp: str) -> frozenset[str]:
     """The names of component `comp`'s FMU parameters, from its adapter's variable table."""
     if comp == "plant":
